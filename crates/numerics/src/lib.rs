@@ -10,6 +10,7 @@
 //! tissue or cloth.
 
 pub mod mesh;
+pub mod section;
 
 pub use glam::{DMat3, DVec3};
 pub mod implicit;
