@@ -9,7 +9,7 @@ use crate::garments::{Garment, seam_gap};
 use crate::params::{Attachment, ClothParams, ClothStepStats, Motion};
 use glam::{DMat3, DVec2, DVec3};
 use rayon::prelude::*;
-use snug_numerics::implicit::ImplicitSystem;
+use snug_numerics::implicit::{DirectionConstraint, ImplicitSystem};
 use snug_numerics::solve::SolveError;
 use snug_numerics::sparse::BlockPattern;
 use std::collections::HashMap;
@@ -64,6 +64,8 @@ pub struct Cloth {
     vert_ptr: Vec<u32>,
     vert_src: Vec<u32>,
     dv: Vec<DVec3>,
+    /// Contact directions for the next step only (see [`Cloth::set_contact_constraints`]).
+    contacts: Vec<DirectionConstraint>,
 }
 
 /// Builds a [`Cloth`] from a [`Garment`], a [`Fabric`] and [`ClothParams`].
@@ -411,6 +413,7 @@ impl Cloth {
             vert_ptr,
             vert_src,
             dv: vec![DVec3::ZERO; n],
+            contacts: Vec::new(),
         })
     }
 
@@ -616,6 +619,32 @@ impl Cloth {
         Ok(())
     }
 
+    /// Contact constraints for the next step only: each `(vertex, n, u)` ends the step with
+    /// normal velocity `v·n = u` (m/s), moving freely in the plane perpendicular to `n`
+    /// (Baraff & Witkin 1998 §5.3). A coupling layer passes the vertices pressing on a body
+    /// with the body's surface normal and the normal velocity that keeps them at their
+    /// contact offset, so the solve cannot pull a tight garment through the surface it lies
+    /// on in one step; the contact force is whatever the solve needs to hold the constraint.
+    /// Pinned vertices, out-of-range indices and non-finite entries are ignored; the list is
+    /// cleared by [`Cloth::step`].
+    pub fn set_contact_constraints(
+        &mut self,
+        contacts: impl IntoIterator<Item = (u32, DVec3, f64)>,
+    ) {
+        self.contacts.clear();
+        for (i, n, u) in contacts {
+            let k = i as usize;
+            let Some(n) = n.try_normalize() else { continue };
+            if k < self.x.len() && !self.constrained[k] && u.is_finite() {
+                self.contacts.push(DirectionConstraint {
+                    vertex: i,
+                    normal: n,
+                    dv_normal: u - self.v[k].dot(n),
+                });
+            }
+        }
+    }
+
     /// Frees vertex `i` (no-op if it is not constrained or out of range).
     pub fn release(&mut self, i: usize) {
         if i < self.x.len() {
@@ -743,6 +772,8 @@ impl Cloth {
             }
         }
         let time = self.time;
+        self.system.apply_direction_constraints(&self.contacts);
+        self.contacts.clear();
         let info = self
             .system
             .solve(&self.params.solver, &self.constrained, &mut self.dv)
@@ -758,6 +789,7 @@ impl Cloth {
                 },
                 source => ClothError::Solver { time, source },
             })?;
+        self.system.finish_direction_constraints(&mut self.dv);
         // 4. Check, then commit.
         for i in 0..self.x.len() {
             let v1 = self.v[i] + self.dv[i];

@@ -44,6 +44,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         thickness: 0.001,
         subdivision: 1,
         fit_in_friction: false,
+        contact_constraints: true,
     };
     let mut stepper =
         CoupledStepper::new(skin, cloth, contact, PrismBand::new(0.01, 0.02)?, false)?;

@@ -56,6 +56,10 @@ pub struct ContactParams {
     /// Apply friction during the garment's fit-in phase too (scenes default to `false`: the
     /// garment is put on frictionless and slides into place).
     pub fit_in_friction: bool,
+    /// Hold the cloth vertices that press on the skin to their normal velocity in the next
+    /// cloth solve (Baraff–Witkin contact constraints; beyond the paper). Default on in the
+    /// runner: without it a stiff tight garment's implicit step pulls it through the body.
+    pub contact_constraints: bool,
 }
 
 /// What the skin side looks like to the exchange: the skin surface's vertices (surface-local
@@ -463,6 +467,7 @@ mod tests {
                 thickness: 0.001,
                 subdivision,
                 fit_in_friction: false,
+                contact_constraints: true,
             };
             let (mut h, mut pts) = (Vec::new(), Vec::new());
             let st = exchange(
@@ -502,6 +507,7 @@ mod tests {
             thickness: 0.001,
             subdivision: 0,
             fit_in_friction: false,
+            contact_constraints: true,
         };
         let (mut h, mut pts) = (Vec::new(), Vec::new());
         let hit = dph.query(x[0]).expect("hit");
@@ -548,6 +554,7 @@ mod tests {
                 thickness: 0.001,
                 subdivision: 0,
                 fit_in_friction: false,
+                contact_constraints: true,
             };
             let (mut h, mut pts) = (Vec::new(), Vec::new());
             exchange(

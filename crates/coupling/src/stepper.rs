@@ -78,7 +78,8 @@ pub struct CoupledStepStats {
     pub max_penetration: f64,
     /// Deepest cloth point below the skin before the position correction, m.
     pub max_depth_before: f64,
-    /// Contact pressure per skin triangle this step, Pa.
+    /// Contact pressure per skin triangle this step, Pa: the load lumped to the skin vertices,
+    /// divided by their lumped areas, averaged over the triangle's vertices.
     pub pressure: Vec<f64>,
     /// Total normal contact force on the skin this step, N: per skin triangle the larger of
     /// impulses / dt and the quasi-static reaction.
@@ -135,7 +136,11 @@ pub struct CoupledStepper {
     cloth_tx: Sender<ClothCmd>,
     cloth_rx: Receiver<ClothReply>,
     threads: Vec<JoinHandle<()>>,
-    triangle_area: Vec<f64>,
+    /// Skin surface triangles and each surface vertex's lumped area (a third of its
+    /// triangles' rest areas), for nodal pressure.
+    skin_triangles: Vec<[u32; 3]>,
+    vertex_area: Vec<f64>,
+    vertex_load: Vec<f64>,
     steps: u64,
 }
 
@@ -189,6 +194,13 @@ impl CoupledStepper {
         let surf_x: Vec<DVec3> = ids.iter().map(|&i| skin.x[i as usize]).collect();
         let dph = Box::new(Dph::build(&surf_x, skin.skin_triangles(), band)?);
         let triangle_area = surface_areas(&surf_x, skin.skin_triangles());
+        let skin_triangles = skin.skin_triangles().to_vec();
+        let mut vertex_area = vec![0.0; surf_x.len()];
+        for (t, a) in skin_triangles.iter().zip(&triangle_area) {
+            for &i in t {
+                vertex_area[i as usize] += a / 3.0;
+            }
+        }
         let mut hits = Vec::new();
         dph.query_batch(&cloth.x, &mut hits);
         let inside: Vec<f64> = hits
@@ -232,7 +244,9 @@ impl CoupledStepper {
             cloth_tx,
             cloth_rx,
             threads: vec![skin_thread, cloth_thread],
-            triangle_area,
+            vertex_load: vec![0.0; vertex_area.len()],
+            skin_triangles,
+            vertex_area,
             steps: 0,
         })
     }
@@ -312,10 +326,28 @@ impl CoupledStepper {
                     .map(|(j, f)| (j / dt).max(*f))
                     .collect();
                 out.normal_force = load.iter().sum();
-                out.pressure = load
+                // Nodal pressure: each triangle's load is lumped to its vertices and divided
+                // by their lumped areas, then averaged back to the triangles. The total force
+                // is unchanged; a cloth vertex whose load lands on one small skin triangle no
+                // longer shows as a spike of load / (that triangle's area).
+                self.vertex_load.fill(0.0);
+                for (t, l) in self.skin_triangles.iter().zip(&load) {
+                    for &i in t {
+                        self.vertex_load[i as usize] += l / 3.0;
+                    }
+                }
+                let nodal = |i: u32| {
+                    let a = self.vertex_area[i as usize];
+                    if a > 0.0 {
+                        self.vertex_load[i as usize] / a
+                    } else {
+                        0.0
+                    }
+                };
+                out.pressure = self
+                    .skin_triangles
                     .iter()
-                    .zip(&self.triangle_area)
-                    .map(|(l, a)| if *a > 0.0 { l / a } else { 0.0 })
+                    .map(|t| t.iter().map(|&i| nodal(i)).sum::<f64>() / 3.0)
                     .collect();
                 self.skin_tx
                     .send(SkinCmd::Apply(
@@ -500,10 +532,12 @@ fn cloth_worker(
     let triangles = cloth.triangles.clone();
     let mut cloth_k = vec![0.0; cloth.x.len()];
     let mut cloth_load = vec![0.0; cloth.x.len()];
+    let mut resting: Vec<(u32, DVec3, f64)> = Vec::new();
     while let Ok(cmd) = rx.recv() {
         match cmd {
             ClothCmd::Step(dt) => {
                 let t0 = Instant::now();
+                cloth.set_contact_constraints(resting.drain(..));
                 if let Err(e) = cloth.step(dt) {
                     let _ = tx.send(ClothReply::Failed(e.into()));
                     return;
@@ -557,6 +591,18 @@ fn cloth_worker(
                     &mut cloth_load,
                 );
                 let penetration = max_penetration(&dph, &cloth.x, &mut hits);
+                if params.contact_constraints {
+                    hold_pressing_vertices(
+                        &hits,
+                        &force,
+                        &inv_mass,
+                        &dph,
+                        &surface.v,
+                        params.thickness,
+                        dt,
+                        &mut resting,
+                    );
+                }
                 let _ = tx.send(ClothReply::Exchanged {
                     dph,
                     surface,
@@ -573,6 +619,49 @@ fn cloth_worker(
                 return;
             }
         }
+    }
+}
+
+/// Contact constraints for the next cloth step (beyond the paper; docs/model.md, "Contact
+/// constraints in the cloth solve"): every cloth vertex within twice the cloth thickness of
+/// the skin whose internal + gravity force presses into it is held, in the next implicit
+/// solve, to the normal velocity that ends the step at the contact offset above the skin
+/// point (moving with the skin's current velocity there), aimed at 0.99 × the thickness. Without this, the implicit step of a
+/// stiff tight garment jumps to its unconstrained equilibrium, centimetres inside the body,
+/// and only the position correction brings it back; the band then tunnels or its vertices,
+/// corrected along different facet normals, chatter. The factor 2 is hysteresis: a held
+/// vertex ends at the offset, so it stays held while it keeps pressing.
+#[allow(clippy::too_many_arguments)]
+fn hold_pressing_vertices(
+    hits: &[Option<SurfaceHit>],
+    force: &[DVec3],
+    inv_mass: &[f64],
+    dph: &Dph,
+    skin_v: &[DVec3],
+    thickness: f64,
+    dt: f64,
+    out: &mut Vec<(u32, DVec3, f64)>,
+) {
+    out.clear();
+    let tris = dph.triangles();
+    for (i, hit) in hits.iter().enumerate().take(force.len()) {
+        let Some(h) = hit else { continue };
+        if inv_mass[i] <= 0.0 || h.signed_distance > 2.0 * thickness {
+            continue;
+        }
+        let n = h.normal;
+        if force[i].dot(n) >= 0.0 {
+            continue;
+        }
+        let t = tris[h.triangle as usize];
+        let vs: DVec3 = (0..3)
+            .map(|k| h.barycentric[k] * skin_v.get(t[k] as usize).copied().unwrap_or_default())
+            .sum();
+        // Aim just inside the contact distance, so the held vertex is a contact at the next
+        // exchange (friction and the reaction see it); the correction that follows is 1 % of
+        // the thickness.
+        let u = vs.dot(n) + (0.99 * thickness - h.signed_distance) / dt;
+        out.push((i as u32, n, u));
     }
 }
 

@@ -58,6 +58,7 @@ fn contact(mu: f64) -> ContactParams {
         thickness: 0.001,
         subdivision: 1,
         fit_in_friction: false,
+        contact_constraints: true,
     }
 }
 
@@ -75,7 +76,7 @@ fn centroid(x: &[DVec3]) -> DVec3 {
 /// exchange docs); sliding ones accelerate at `g·(sin θ − μ cos θ)`.
 fn slide(theta_deg: f64, mu: f64, rigid: bool) -> f64 {
     let rot = DMat3::from_rotation_z(-theta_deg.to_radians());
-    let skin = slab(rot, 0.4, 16);
+    let skin = slab(rot, 0.6, 24);
     let g = DVec3::new(0.0, -9.81, 0.0);
     let cloth = patch(rot, 0.0012, g);
     let c0 = centroid(&cloth.x);

@@ -61,6 +61,7 @@ fn band_pressure_follows_laplace() {
         thickness,
         subdivision: 0,
         fit_in_friction: false,
+        contact_constraints: true,
     };
     let mut st = CoupledStepper::new(
         body,

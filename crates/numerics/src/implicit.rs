@@ -25,6 +25,18 @@ pub enum LinearSolver {
     Cholesky,
 }
 
+/// A one-direction velocity constraint (Baraff & Witkin 1998 §5.3, a contact): vertex
+/// `vertex` keeps `Δv·normal = dv_normal`, free in the plane perpendicular to `normal`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DirectionConstraint {
+    /// The constrained vertex (block row).
+    pub vertex: u32,
+    /// Unit normal of the constrained direction.
+    pub normal: DVec3,
+    /// Prescribed `Δv·normal`, m/s.
+    pub dv_normal: f64,
+}
+
 /// The implicit-Euler linear system of one step, on a pattern built once.
 #[derive(Debug)]
 pub struct ImplicitSystem {
@@ -35,6 +47,11 @@ pub struct ImplicitSystem {
     h: f64,
     cg: CgWorkspace,
     cholesky: Option<CholeskySolver>,
+    /// Per row: the constrained normal of a [`DirectionConstraint`] (zero: none).
+    dir_normal: Vec<DVec3>,
+    /// Per row: the prescribed part `z = n·(Δv·n)` of `Δv`.
+    dir_z: Vec<DVec3>,
+    scratch: Vec<DVec3>,
 }
 
 impl ImplicitSystem {
@@ -48,6 +65,89 @@ impl ImplicitSystem {
             h: 0.0,
             cg: CgWorkspace::default(),
             cholesky: None,
+            dir_normal: Vec::new(),
+            dir_z: Vec::new(),
+            scratch: Vec::new(),
+        }
+    }
+
+    /// Restricts the rows of `constraints` to their planes before a solve, by transforming the
+    /// assembled system: with `S_i = I − n nᵀ` on constrained rows (identity elsewhere) and
+    /// `z` the prescribed normal parts, `Δv = S·u + z` where
+    /// `(S·A·S + (I − S)·α)·u = S·(b − A·z)`. The matrix stays symmetric positive definite on
+    /// the same pattern (so a Cholesky symbolic factorisation is reused) and its `(I − S)` part
+    /// of `u` is zero. Call [`ImplicitSystem::finish_direction_constraints`] on the solution.
+    /// Rows that [`ImplicitSystem::solve`] treats as fully constrained must not be listed;
+    /// constraints on out-of-range rows or with a zero normal are ignored.
+    pub fn apply_direction_constraints(&mut self, constraints: &[DirectionConstraint]) {
+        let n = self.rhs.len();
+        self.dir_normal.clear();
+        self.dir_normal.resize(n, DVec3::ZERO);
+        self.dir_z.clear();
+        self.dir_z.resize(n, DVec3::ZERO);
+        let mut any = false;
+        for c in constraints {
+            let i = c.vertex as usize;
+            let Some(nrm) = c.normal.try_normalize() else {
+                continue;
+            };
+            if i < n && c.dv_normal.is_finite() {
+                self.dir_normal[i] = nrm;
+                self.dir_z[i] = nrm * c.dv_normal;
+                any = true;
+            }
+        }
+        if !any {
+            return;
+        }
+        // b ← b − A·z
+        self.scratch.resize(n, DVec3::ZERO);
+        self.matrix.mul_vec(&self.dir_z, &mut self.scratch);
+        for (b, az) in self.rhs.iter_mut().zip(&self.scratch) {
+            *b -= *az;
+        }
+        let filter =
+            |nrm: DVec3| DMat3::IDENTITY - DMat3::from_cols(nrm * nrm.x, nrm * nrm.y, nrm * nrm.z);
+        let pattern = self.matrix.pattern.clone();
+        for i in 0..n {
+            let (lo, hi) = pattern.row_range(i);
+            let ni = self.dir_normal[i];
+            for slot in lo..hi {
+                let nj = self.dir_normal[pattern.col(slot) as usize];
+                if ni == DVec3::ZERO && nj == DVec3::ZERO {
+                    continue;
+                }
+                let mut m = self.matrix.blocks[slot];
+                if ni != DVec3::ZERO {
+                    m = filter(ni) * m;
+                }
+                if nj != DVec3::ZERO {
+                    m *= filter(nj);
+                }
+                self.matrix.blocks[slot] = m;
+            }
+            if ni != DVec3::ZERO {
+                let d = pattern.diag_slot(i);
+                // The removed direction gets the row's own scale, for conditioning.
+                let alpha = {
+                    let b = self.matrix.blocks[d];
+                    ((b.x_axis.x + b.y_axis.y + b.z_axis.z) / 2.0).max(f64::MIN_POSITIVE)
+                };
+                self.matrix.blocks[d] += alpha * DMat3::from_cols(ni * ni.x, ni * ni.y, ni * ni.z);
+                let r = self.rhs[i];
+                self.rhs[i] = r - ni * ni.dot(r);
+            }
+        }
+    }
+
+    /// Completes a solve after [`ImplicitSystem::apply_direction_constraints`]:
+    /// `Δv_i = S_i·u_i + z_i` on the constrained rows (exact even when the solver stopped at
+    /// a tolerance).
+    pub fn finish_direction_constraints(&self, dv: &mut [DVec3]) {
+        for ((d, &nrm), &z) in dv.iter_mut().zip(&self.dir_normal).zip(&self.dir_z) {
+            if nrm != DVec3::ZERO {
+                *d = *d - nrm * nrm.dot(*d) + z;
+            }
         }
     }
 
@@ -139,6 +239,122 @@ impl ImplicitSystem {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Two particles joined by a stiff spring, one constrained along x: the transformed system
+    /// gives the minimiser of the step's quadratic energy over the constrained set (checked
+    /// against a dense solve with the constraint eliminated), with both solvers.
+    #[test]
+    fn direction_constraint_matches_eliminated_solve() {
+        let p = Arc::new(BlockPattern::symmetric(2, [(0, 1)]));
+        let mut sys = ImplicitSystem::new(p.clone());
+        let h = 0.05;
+        let masses = [0.3, 0.5];
+        let k = DMat3::from_cols_array(&[-40.0, 3.0, 1.0, 3.0, -25.0, 2.0, 1.0, 2.0, -30.0]);
+        let v = [DVec3::new(0.2, -0.1, 0.3), DVec3::new(-0.4, 0.2, 0.1)];
+        let f = [DVec3::new(1.0, -2.0, 0.5), DVec3::new(-1.0, 2.0, -0.5)];
+        let nrm = DVec3::new(1.0, 2.0, -2.0).normalize();
+        let dvn = 0.07;
+        let assemble = |sys: &mut ImplicitSystem| {
+            sys.begin(h, &masses);
+            for i in 0..2 {
+                sys.add_force(i, f[i]);
+            }
+            // K on the (0,0), (1,1) blocks and −K off-diagonal: a linear spring.
+            let s00 = p.diag_slot(0);
+            let s11 = p.diag_slot(1);
+            let s01 = p.slot(0, 1).expect("slot");
+            let s10 = p.slot(1, 0).expect("slot");
+            sys.add_dfdx(0, s00, k, v[0]);
+            sys.add_dfdx(0, s01, -k, v[1]);
+            sys.add_dfdx(1, s10, -k, v[0]);
+            sys.add_dfdx(1, s11, k, v[1]);
+        };
+        // Reference: minimise ½ΔvᵀAΔv − bᵀΔv over Δv_0 = t1·e1 + t2·e2 + dvn·n (6 → 5
+        // unknowns), by dense normal equations.
+        assemble(&mut sys);
+        let a = sys.matrix.to_dense();
+        let b: Vec<f64> = sys.rhs.iter().flat_map(|r| r.to_array()).collect();
+        let e1 = nrm.any_orthonormal_vector();
+        let e2 = nrm.cross(e1);
+        // Basis matrix B (6×5) and offset z (6).
+        let mut basis = vec![[0.0; 5]; 6];
+        for r in 0..3 {
+            basis[r][0] = e1[r];
+            basis[r][1] = e2[r];
+            basis[3 + r][2 + r] = 1.0;
+        }
+        let z: Vec<f64> = (0..6)
+            .map(|r| if r < 3 { dvn * nrm[r] } else { 0.0 })
+            .collect();
+        let mut bab = [[0.0; 5]; 5];
+        let mut rhs = [0.0; 5];
+        for p_ in 0..5 {
+            for q in 0..5 {
+                for r in 0..6 {
+                    for c in 0..6 {
+                        bab[p_][q] += basis[r][p_] * a[r][c] * basis[c][q];
+                    }
+                }
+            }
+            for r in 0..6 {
+                let az: f64 = (0..6).map(|c| a[r][c] * z[c]).sum();
+                rhs[p_] += basis[r][p_] * (b[r] - az);
+            }
+        }
+        // Gaussian elimination (SPD, tiny).
+        for col in 0..5 {
+            for row in col + 1..5 {
+                let m = bab[row][col] / bab[col][col];
+                for c in col..5 {
+                    bab[row][c] -= m * bab[col][c];
+                }
+                rhs[row] -= m * rhs[col];
+            }
+        }
+        let mut y = [0.0; 5];
+        for row in (0..5).rev() {
+            let s: f64 = (row + 1..5).map(|c| bab[row][c] * y[c]).sum();
+            y[row] = (rhs[row] - s) / bab[row][row];
+        }
+        let want: Vec<f64> = (0..6)
+            .map(|r| z[r] + (0..5).map(|c| basis[r][c] * y[c]).sum::<f64>())
+            .collect();
+        for solver in [
+            LinearSolver::Cholesky,
+            LinearSolver::Cg(CgSettings {
+                tolerance: 1e-12,
+                max_iterations: 100,
+            }),
+        ] {
+            assemble(&mut sys);
+            sys.apply_direction_constraints(&[DirectionConstraint {
+                vertex: 0,
+                normal: nrm * 3.0,
+                dv_normal: dvn,
+            }]);
+            let mut dv = [DVec3::ZERO; 2];
+            sys.solve(&solver, &[false, false], &mut dv).expect("solve");
+            sys.finish_direction_constraints(&mut dv);
+            assert!(
+                (dv[0].dot(nrm) - dvn).abs() < 1e-14,
+                "{solver:?}: constraint"
+            );
+            let got: Vec<f64> = dv.iter().flat_map(|d| d.to_array()).collect();
+            for r in 0..6 {
+                assert!(
+                    (got[r] - want[r]).abs() < 1e-9,
+                    "{solver:?}: row {r}: {} vs {}",
+                    got[r],
+                    want[r]
+                );
+            }
+        }
+        // No constraints: the transform is the identity.
+        assemble(&mut sys);
+        let before = sys.matrix.blocks.clone();
+        sys.apply_direction_constraints(&[]);
+        assert_eq!(sys.matrix.blocks, before);
+    }
 
     /// One particle on a spring to the origin (1D along x): implicit Euler is
     /// v₁ = (v₀ − h·k/m·x₀) / (1 + h²·k/m).
