@@ -90,7 +90,7 @@ fn real_main() -> Result<()> {
         Some(Command::Check { scene }) => {
             let s = scene::Scene::load(&scene)?;
             let body = run::build_body(&s)?;
-            let cloth = run::build_cloth(&s)?;
+            let (cloth, fit) = run::build_cloth(&s, &body)?;
             println!(
                 "{}: ok — {} tets, {} skin vertices ({} free), {} cloth vertices",
                 scene.display(),
@@ -99,6 +99,17 @@ fn real_main() -> Result<()> {
                 body.free_vertex_count(),
                 cloth.x.len()
             );
+            if let Some(f) = fit {
+                println!(
+                    "fitted band: body girth {:.4} m, rest circumference {:.4} m, generated at \
+                     radius {:.4} m around {:.4?}, fit-in from {:.3}×",
+                    f.body_girth_m,
+                    f.rest_circumference_m,
+                    f.generated_radius_m,
+                    f.centre,
+                    f.fit_in_initial_scale
+                );
+            }
             if body.mesh.repair.changed_anything() {
                 println!("layer repair: {:?}", body.mesh.repair);
             }

@@ -72,6 +72,11 @@ pub struct ContactReport {
     pub max_penetration_any_step_m: f64,
     pub contacts_last_step: usize,
     pub max_pressure_kpa: f64,
+    /// Centroid of the skin triangle with the peak pressure, m.
+    pub max_pressure_at_m: Option<[f64; 3]>,
+    /// 95th percentile of the loaded triangles' pressure, kPa (robust to single-triangle
+    /// peaks).
+    pub p95_pressure_kpa: f64,
     pub mean_pressure_kpa: f64,
     pub cloth_thickness_m: f64,
 }
@@ -80,6 +85,13 @@ pub struct ContactReport {
 pub struct GarmentReport {
     pub max_strain: f64,
     pub max_seam_gap_m: f64,
+    /// Area-weighted mean over the garment of each triangle's larger warp/weft stretch
+    /// (compression counted as 0).
+    pub mean_strain: f64,
+    /// Centroid of the most stretched garment triangle, m.
+    pub max_strain_at_m: Option<[f64; 3]>,
+    /// How a fitted band was sized from the body (fitted bands only).
+    pub band_fit: Option<BandFit>,
 }
 
 #[derive(Clone, Debug, Serialize, Default)]
@@ -98,10 +110,17 @@ pub fn build_body(scene: &Scene) -> Result<SkinBody> {
             skin,
         } => MorphTargets::from_obj(skeleton, muscle, skin).context("in `body.shape`")?,
     };
+    let mut targets = targets;
+    let mut region = scene.body.region.clone();
+    for _ in 0..scene.body.refine {
+        let (finer, added) = targets.refine(&region);
+        region = region.with_midpoints(&added);
+        targets = finer;
+    }
     let mesh = TetLayerBuilder::new(targets)
         .proportions(scene.body.proportions)
         .repair(scene.body.repair)
-        .region(scene.body.region.clone())
+        .region(region)
         .build()
         .context("building the tissue layers")?;
     let mut body =
@@ -116,12 +135,117 @@ pub fn build_body(scene: &Scene) -> Result<SkinBody> {
     Ok(body)
 }
 
-/// Builds the garment of a scene.
-pub fn build_cloth(scene: &Scene) -> Result<Cloth> {
+/// How a [`GarmentShape::FittedBand`] was sized from the body.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct BandFit {
+    /// The skin's girth in the placement plane, m.
+    pub body_girth_m: f64,
+    /// The band's rest circumference, m.
+    pub rest_circumference_m: f64,
+    /// Radius the band was generated at, m.
+    pub generated_radius_m: f64,
+    /// Centre it was generated around (the section's centroid), m.
+    pub centre: [f64; 3],
+    /// Fit-in start scale applied when the scene gave none.
+    pub fit_in_initial_scale: f64,
+}
+
+/// The skin where a band sits, measured by plane sections.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Girth {
+    /// Length of the section curve around the placement line in the centre plane, m.
+    pub girth: f64,
+    /// Centroid of that curve (the limb's centre there), m.
+    pub centre: DVec3,
+    /// Largest distance of the skin from the line through `centre` across the band's width, m.
+    pub max_radius: f64,
+}
+
+/// Measures the skin where a band sits: the section curve around the placement line in the
+/// plane through `placement.centre` perpendicular to its axis (the innermost one that winds
+/// around the line), its centroid, and the widest point across the band's width.
+pub fn measure_girth(
+    skin: &[DVec3],
+    triangles: &[[u32; 3]],
+    placement: cloth_sim::Placement,
+    width: f64,
+) -> Result<Girth> {
+    let (axis, _, _) = placement.frame().context("in `garment.placement`")?;
+    let around = |origin: DVec3| {
+        snug_numerics::section::plane_section(skin, triangles, origin, axis)
+            .into_iter()
+            .filter(|c| c.winding_about(origin, axis) != 0)
+            .min_by(|a, b| {
+                a.radii_about(origin, axis)
+                    .0
+                    .total_cmp(&b.radii_about(origin, axis).0)
+            })
+    };
+    let Some(curve) = around(placement.centre) else {
+        bail!(
+            "`garment.placement`: the plane through centre {:?} perpendicular to axis {:?} cuts \
+             no closed curve of the skin around the centre; put the centre inside the limb or \
+             torso the band goes around, with the axis along it",
+            placement.centre,
+            placement.axis
+        );
+    };
+    let centre = curve.centroid();
+    let mut max_radius = curve.radii_about(centre, axis).1;
+    for k in [-2.0, -1.0, 1.0, 2.0] {
+        if let Some(c) = around(centre + axis * (0.25 * k * width)) {
+            max_radius = max_radius.max(c.radii_about(centre, axis).1);
+        }
+    }
+    Ok(Girth {
+        girth: curve.length(),
+        centre,
+        max_radius,
+    })
+}
+
+/// Builds the garment of a scene around `body` (a fitted band is measured on its rest skin).
+pub fn build_cloth(scene: &Scene, body: &SkinBody) -> Result<(Cloth, Option<BandFit>)> {
     let g = &scene.garment;
     let res = g.resolution;
     let pl = g.placement;
+    let mut params = g.params;
+    let mut fit = None;
     let garment: Garment = match &g.shape {
+        GarmentShape::FittedBand {
+            width,
+            tightness,
+            clearance,
+        } => {
+            let skin: Vec<DVec3> = body
+                .skin_vertex_ids()
+                .iter()
+                .map(|&i| body.mesh.positions[i as usize])
+                .collect();
+            let m = measure_girth(&skin, body.skin_triangles(), pl, *width)?;
+            let girth = m.girth;
+            let circumference = girth * (1.0 - tightness);
+            let radius = m.max_radius + clearance;
+            let start = std::f64::consts::TAU * radius / (circumference * params.size_factor);
+            if params.fit_in.is_none() {
+                params.fit_in = Some(cloth_sim::FitIn {
+                    initial_scale: start.max(1.0),
+                    duration: 0.5,
+                });
+            }
+            fit = Some(BandFit {
+                body_girth_m: girth,
+                rest_circumference_m: circumference * params.size_factor,
+                generated_radius_m: radius,
+                centre: m.centre.to_array(),
+                fit_in_initial_scale: params.fit_in.map_or(1.0, |f| f.initial_scale),
+            });
+            let centred = cloth_sim::Placement {
+                centre: m.centre,
+                axis: pl.axis,
+            };
+            garments::band(circumference, *width, res, radius, centred)
+        }
         GarmentShape::Band {
             circumference,
             width,
@@ -143,7 +267,7 @@ pub fn build_cloth(scene: &Scene) -> Result<Cloth> {
         None => garment,
     };
     let fabric = scene.fabric()?;
-    let mut b = ClothBuilder::new(garment.clone(), fabric).params(g.params);
+    let mut b = ClothBuilder::new(garment.clone(), fabric).params(params);
     if g.pin_suggested {
         b = b.pin_suggested();
     }
@@ -157,7 +281,7 @@ pub fn build_cloth(scene: &Scene) -> Result<Cloth> {
             motion: h.motion.clone(),
         });
     }
-    b.build().context("building the garment")
+    Ok((b.build().context("building the garment")?, fit))
 }
 
 /// Drops the triangles with a vertex lower than `h` (along the placement axis, from its
@@ -225,7 +349,7 @@ pub fn run(
     stop: Arc<AtomicBool>,
 ) -> Result<Report> {
     let body = build_body(scene)?;
-    let cloth = build_cloth(scene)?;
+    let (cloth, band_fit) = build_cloth(scene, &body)?;
     let fabric = scene.fabric()?;
     let thickness = scene.thickness(&fabric);
     let params = ContactParams {
@@ -233,6 +357,7 @@ pub fn run(
         thickness,
         subdivision: scene.coupling.subdivision,
         fit_in_friction: scene.coupling.fit_in_friction,
+        contact_constraints: scene.coupling.contact_constraints,
     };
     let band = PrismBand::new(
         scene.coupling.band_outside.max(thickness),
@@ -387,6 +512,22 @@ pub fn run(
     report.contact.max_penetration_m = last.max_penetration;
     report.contact.contacts_last_step = last.contacts;
     report.contact.max_pressure_kpa = pressure.iter().copied().fold(0.0, f64::max) / 1e3;
+    if let Some((t, _)) = pressure
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| **p > 0.0)
+        .max_by(|a, b| a.1.total_cmp(b.1))
+    {
+        let now = skin_surface(&skin, &skin.x);
+        let c = skin_tris[t].iter().map(|&i| now[i as usize]).sum::<DVec3>() / 3.0;
+        report.contact.max_pressure_at_m = Some(c.to_array());
+    }
+    let mut sorted: Vec<f64> = pressure.iter().copied().filter(|&p| p > 0.0).collect();
+    sorted.sort_by(f64::total_cmp);
+    report.contact.p95_pressure_kpa = sorted
+        .get((sorted.len() as f64 * 0.95) as usize)
+        .or(sorted.last())
+        .map_or(0.0, |p| p / 1e3);
     let loaded: Vec<f64> = pressure.iter().copied().filter(|&p| p > 0.0).collect();
     report.contact.mean_pressure_kpa = if loaded.is_empty() {
         0.0
@@ -396,7 +537,33 @@ pub fn run(
     report.contact.cloth_thickness_m = thickness;
     report.garment = GarmentReport {
         max_strain: cloth.max_strain(),
+        mean_strain: {
+            let st = cloth.triangle_strains();
+            let x = &cloth.x;
+            let (mut sum, mut area) = (0.0, 0.0);
+            for (t, s) in cloth.triangles.iter().zip(&st) {
+                let [a, b, c] = t.map(|i| x[i as usize]);
+                let ar = 0.5 * (b - a).cross(c - a).length();
+                sum += ar * s[0].max(s[1]).max(0.0);
+                area += ar;
+            }
+            if area > 0.0 { sum / area } else { 0.0 }
+        },
+        max_strain_at_m: {
+            let st = cloth.triangle_strains();
+            (0..st.len())
+                .max_by(|&a, &b| st[a][0].max(st[a][1]).total_cmp(&st[b][0].max(st[b][1])))
+                .map(|t| {
+                    let c = cloth.triangles[t]
+                        .iter()
+                        .map(|&i| cloth.x[i as usize])
+                        .sum::<DVec3>()
+                        / 3.0;
+                    c.to_array()
+                })
+        },
         max_seam_gap_m: cloth.max_seam_gap(),
+        band_fit,
     };
     let skin_now = skin_surface(&skin, &skin.x);
     let disp: Vec<f64> = (0..skin_now.len())
@@ -492,6 +659,8 @@ fn write_outputs(
     let view = match scene.camera {
         CameraSpec::Front => View::front(),
         CameraSpec::Side => View::side(),
+        CameraSpec::Back => View::back(),
+        CameraSpec::Along { direction, up } => View::along(direction, up),
     }
     .size(800, 800)
     .zoom_to(zoom)

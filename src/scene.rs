@@ -61,6 +61,11 @@ pub struct Body {
     /// Active simulation region.
     #[serde(default)]
     pub region: Region,
+    /// Levels of red–green refinement of the surface triangles in `region` before the layers
+    /// are built (0–3, default 0): each level splits them into four, so a coarse scanned
+    /// body gets finer tissue where the garment sits.
+    #[serde(default)]
+    pub refine: u32,
     /// Tissue material.
     #[serde(default)]
     pub material: TissueMaterial,
@@ -126,6 +131,10 @@ pub struct GarmentSpec {
     pub clip_below: Option<f64>,
 }
 
+fn default_clearance() -> f64 {
+    0.005
+}
+
 fn default_resolution() -> f64 {
     0.01
 }
@@ -142,6 +151,21 @@ pub enum GarmentShape {
         width: f64,
         /// Radius it is generated at, m (outside the body).
         radius: f64,
+    },
+    /// A closed band sized from the body where it sits: the skin's girth in the plane through
+    /// `placement.centre` perpendicular to `placement.axis` is measured, and the band's rest
+    /// circumference is `(1 − tightness)` times it. It is generated as a circle just outside
+    /// the body (the widest point of the skin across the band's width plus `clearance`).
+    FittedBand {
+        /// Width along the axis, m.
+        width: f64,
+        /// How much shorter than the girth the band's rest circumference is, in [0, 0.5)
+        /// (0.1 = 10 % shorter: a tight bracelet).
+        tightness: f64,
+        /// Gap between the generated circle and the widest point of the skin, m (default
+        /// 0.005).
+        #[serde(default = "default_clearance")]
+        clearance: f64,
     },
     /// A tube/skirt.
     Tube(TubeSize),
@@ -201,6 +225,9 @@ pub struct CouplingSpec {
     pub band_inside: f64,
     /// Friction also during the garment's fit-in (default false: put on frictionless).
     pub fit_in_friction: bool,
+    /// Hold garment vertices pressing on the skin to their normal velocity in the next cloth
+    /// solve (default true; see docs/model.md). Off reproduces the paper's exchange alone.
+    pub contact_constraints: bool,
 }
 
 impl Default for CouplingSpec {
@@ -212,6 +239,7 @@ impl Default for CouplingSpec {
             band_outside: 0.01,
             band_inside: 0.02,
             fit_in_friction: false,
+            contact_constraints: true,
         }
     }
 }
@@ -225,6 +253,15 @@ pub enum CameraSpec {
     Front,
     /// Looking along +X.
     Side,
+    /// Looking along +Z (the figure's back).
+    Back,
+    /// Looking along `direction` with `up` pointing up in the picture.
+    Along {
+        /// View direction (from the camera into the scene).
+        direction: DVec3,
+        /// Up in the picture.
+        up: DVec3,
+    },
 }
 
 impl Scene {
@@ -300,6 +337,43 @@ impl Scene {
             bail!(
                 "field `garment.resolution` = {}: use an edge length in (0.0001, 1) m",
                 self.garment.resolution
+            );
+        }
+        if let GarmentShape::FittedBand {
+            width,
+            tightness,
+            clearance,
+        } = self.garment.shape
+        {
+            if !(width > 0.0 && width < 2.0) {
+                bail!("field `garment.shape.width` = {width}: use a band width in (0, 2) m");
+            }
+            if !(0.0..0.5).contains(&tightness) {
+                bail!(
+                    "field `garment.shape.tightness` = {tightness}: use a fraction in [0, 0.5) \
+                     (0.1 = rest circumference 10 % shorter than the body's girth)"
+                );
+            }
+            if !(0.0..0.5).contains(&clearance) {
+                bail!("field `garment.shape.clearance` = {clearance}: use a gap in [0, 0.5) m");
+            }
+        }
+        if let CameraSpec::Along { direction, up } = self.camera {
+            if !(direction.is_finite() && up.is_finite())
+                || direction.cross(up).length() < 1e-9 * direction.length() * up.length()
+                || direction.length() == 0.0
+            {
+                bail!(
+                    "field `camera`: Along(direction: {direction:?}, up: {up:?}) needs two \
+                     finite, non-zero, non-parallel vectors"
+                );
+            }
+        }
+        if self.body.refine > 3 {
+            bail!(
+                "field `body.refine` = {}: use 0 to 3 levels (each multiplies the region's tets \
+                 by about 4)",
+                self.body.refine
             );
         }
         self.body

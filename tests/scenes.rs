@@ -67,7 +67,10 @@ fn every_shipped_scene_validates() {
 }
 
 /// Fig. 7: the same skirt pattern in M and L. M indents the waist more, presses harder and is
-/// strained more; neither sinks into the skin.
+/// strained more; neither sinks into the skin. Pressure and strain are compared by robust
+/// figures (95th percentile of the loaded triangles' pressure, area-weighted mean stretch):
+/// the single-triangle maxima of both sizes sit where the round pattern meets the sides of
+/// the elliptic hips (max stretch 4.8 % in both), not at the waist the sizes differ in.
 #[test]
 fn skirt_m_squeezes_more_than_l() {
     // the scenes' own 120 steps (2 s): the skirts have settled after their 0.4 s fit-in
@@ -83,8 +86,15 @@ fn skirt_m_squeezes_more_than_l() {
         f(&m, "skin", "max_indentation_m") > 2.0 * f(&l, "skin", "max_indentation_m"),
         "{m}\n{l}"
     );
-    assert!(f(&m, "contact", "max_pressure_kpa") > f(&l, "contact", "max_pressure_kpa"));
-    assert!(f(&m, "garment", "max_strain") > f(&l, "garment", "max_strain"));
+    assert!(
+        f(&m, "contact", "p95_pressure_kpa") > 2.0 * f(&l, "contact", "p95_pressure_kpa"),
+        "{m}\n{l}"
+    );
+    assert!(f(&m, "contact", "mean_pressure_kpa") > f(&l, "contact", "mean_pressure_kpa"));
+    assert!(
+        f(&m, "garment", "mean_strain") > 1.5 * f(&l, "garment", "mean_strain"),
+        "{m}\n{l}"
+    );
 }
 
 /// Paper Fig. 5a/6a: on the rigid body the same garment cannot move the skin.
