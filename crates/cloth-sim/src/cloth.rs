@@ -64,8 +64,23 @@ pub struct Cloth {
     vert_ptr: Vec<u32>,
     vert_src: Vec<u32>,
     dv: Vec<DVec3>,
-    /// Contact directions for the next step only (see [`Cloth::set_contact_constraints`]).
+    /// Contact holds for the next step only (see [`Cloth::set_contact_constraints`]).
     contacts: Vec<DirectionConstraint>,
+    /// Forces of the last step's holds.
+    contact_forces: Vec<(u32, DVec3)>,
+}
+
+/// A contact hold for one cloth step (see [`Cloth::set_contact_constraints`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactHold {
+    /// The cloth vertex.
+    pub vertex: u32,
+    /// The body's outward surface normal there.
+    pub normal: DVec3,
+    /// The velocity to end the step with, m/s (only its normal part unless `stick`).
+    pub velocity: DVec3,
+    /// Hold all three directions (static friction) instead of only the normal one.
+    pub stick: bool,
 }
 
 /// Builds a [`Cloth`] from a [`Garment`], a [`Fabric`] and [`ClothParams`].
@@ -414,6 +429,7 @@ impl Cloth {
             vert_src,
             dv: vec![DVec3::ZERO; n],
             contacts: Vec::new(),
+            contact_forces: Vec::new(),
         })
     }
 
@@ -554,7 +570,7 @@ impl Cloth {
                 f[h.vertices[c] as usize] += e.force[c];
             }
         }
-        let k = self.params.seam_stiffness;
+        let k = self.params.seam_stiffness_for(&self.fabric);
         for &[a, b] in &self.seams {
             let (a, b) = (a as usize, b as usize);
             let e = forces::seam_spring(
@@ -585,7 +601,7 @@ impl Cloth {
             let xs = h.vertices.map(|i| self.x[i as usize]);
             e += forces::bending(h, self.fabric.bending, 0.0, s, &xs, &z4).energy;
         }
-        let k = self.params.seam_stiffness;
+        let k = self.params.seam_stiffness_for(&self.fabric);
         for &[a, b] in &self.seams {
             e += 0.5 * k * self.x[a as usize].distance_squared(self.x[b as usize]);
         }
@@ -619,30 +635,37 @@ impl Cloth {
         Ok(())
     }
 
-    /// Contact constraints for the next step only: each `(vertex, n, u)` ends the step with
-    /// normal velocity `v·n = u` (m/s), moving freely in the plane perpendicular to `n`
-    /// (Baraff & Witkin 1998 §5.3). A coupling layer passes the vertices pressing on a body
-    /// with the body's surface normal and the normal velocity that keeps them at their
-    /// contact offset, so the solve cannot pull a tight garment through the surface it lies
-    /// on in one step; the contact force is whatever the solve needs to hold the constraint.
+    /// Contact constraints for the next step only (Baraff & Witkin 1998 §5.3). Each
+    /// [`ContactHold`] ends the step with velocity `velocity` along its normal (a sliding
+    /// contact, free in the tangent plane) or in full (`stick`: a static-friction contact
+    /// moving with the body). A coupling layer passes the vertices pressing on a body, so the
+    /// implicit solve cannot pull a tight garment through, or along, the surface it lies on in
+    /// one step; the force each hold needed is read back with [`Cloth::contact_forces`].
     /// Pinned vertices, out-of-range indices and non-finite entries are ignored; the list is
     /// cleared by [`Cloth::step`].
-    pub fn set_contact_constraints(
-        &mut self,
-        contacts: impl IntoIterator<Item = (u32, DVec3, f64)>,
-    ) {
+    pub fn set_contact_constraints(&mut self, holds: impl IntoIterator<Item = ContactHold>) {
         self.contacts.clear();
-        for (i, n, u) in contacts {
-            let k = i as usize;
-            let Some(n) = n.try_normalize() else { continue };
-            if k < self.x.len() && !self.constrained[k] && u.is_finite() {
-                self.contacts.push(DirectionConstraint {
-                    vertex: i,
-                    normal: n,
-                    dv_normal: u - self.v[k].dot(n),
-                });
+        for h in holds {
+            let k = h.vertex as usize;
+            if k >= self.x.len() || self.constrained[k] || !h.velocity.is_finite() {
+                continue;
             }
+            let Some(n) = h.normal.try_normalize() else {
+                continue;
+            };
+            self.contacts.push(DirectionConstraint {
+                vertex: h.vertex,
+                normal: if h.stick { None } else { Some(n) },
+                dv: h.velocity - self.v[k],
+            });
         }
+    }
+
+    /// The force each contact hold of the last step exerted on its vertex, N (`(vertex,
+    /// force)`; empty if the step had none).
+    #[must_use]
+    pub fn contact_forces(&self) -> &[(u32, DVec3)] {
+        &self.contact_forces
     }
 
     /// Frees vertex `i` (no-op if it is not constrained or out of range).
@@ -701,7 +724,7 @@ impl Cloth {
         //    order), plus the linear forces (bending, seams, drag) and gravity.
         self.system.begin(h, &self.mass);
         let inv_s2 = 1.0 / (s * s);
-        let ks = self.params.seam_stiffness;
+        let ks = self.params.seam_stiffness_for(&self.fabric);
         let kd_s = ks * self.params.damping.seam;
         let bd = self.params.damping.bend;
         let air = self.params.air_drag;
@@ -790,6 +813,9 @@ impl Cloth {
                 source => ClothError::Solver { time, source },
             })?;
         self.system.finish_direction_constraints(&mut self.dv);
+        self.contact_forces.clear();
+        self.system
+            .constraint_forces(&self.dv, &mut self.contact_forces);
         // 4. Check, then commit.
         for i in 0..self.x.len() {
             let v1 = self.v[i] + self.dv[i];

@@ -47,7 +47,7 @@ pub mod forces;
 pub mod garments;
 mod params;
 
-pub use cloth::{Cloth, ClothBuilder};
+pub use cloth::{Cloth, ClothBuilder, ContactHold};
 pub use error::ClothError;
 pub use fabric::Fabric;
 pub use garments::{Garment, Placement};

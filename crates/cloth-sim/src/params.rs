@@ -94,8 +94,11 @@ pub struct ClothParams {
     pub size_factor: f64,
     /// Optional fit-in phase. Default `None`.
     pub fit_in: Option<FitIn>,
-    /// Stiffness of each seam's zero-length spring, N/m. Default `1000`.
-    pub seam_stiffness: f64,
+    /// Stiffness of each seam's zero-length spring, N/m. Default `None`: the fabric's larger
+    /// stretch stiffness ([`ClothParams::seam_stiffness_for`]), so a seam is about as stiff
+    /// as the fabric it joins (a fixed 1,000 N/m let a tight denim belt's seam open by
+    /// 3.1 mm; 8,900 N/m keeps it at 1 mm).
+    pub seam_stiffness: Option<f64>,
 }
 
 impl Default for ClothParams {
@@ -107,12 +110,23 @@ impl Default for ClothParams {
             solver: LinearSolver::Cholesky,
             size_factor: 1.0,
             fit_in: None,
-            seam_stiffness: 1000.0,
+            seam_stiffness: None,
         }
     }
 }
 
 impl ClothParams {
+    /// The seam springs' stiffness for `fabric`, N/m: `seam_stiffness`, or the fabric's
+    /// larger stretch stiffness. A seam pair spans a strip about one edge long and one edge
+    /// wide, whose own stretch stiffness is about `k_stretch`, so the seam opens by about the
+    /// fabric's strain times an edge length. (Ten times stiffer closed the belt's seam no
+    /// better than 1 mm but made a skin triangle under it collapse on the MakeHuman waist.)
+    #[must_use]
+    pub fn seam_stiffness_for(&self, fabric: &crate::Fabric) -> f64 {
+        self.seam_stiffness
+            .unwrap_or(fabric.stretch_warp.max(fabric.stretch_weft))
+    }
+
     /// Checks every field; the error names it.
     pub fn validate(&self) -> Result<(), ClothError> {
         if !self.gravity.is_finite() {
@@ -124,7 +138,9 @@ impl ClothParams {
         non_negative("params.damping.seam", self.damping.seam)?;
         non_negative("params.air_drag", self.air_drag)?;
         positive("params.size_factor", self.size_factor)?;
-        non_negative("params.seam_stiffness", self.seam_stiffness)?;
+        if let Some(k) = self.seam_stiffness {
+            non_negative("params.seam_stiffness", k)?;
+        }
         if let Some(f) = self.fit_in {
             positive("params.fit_in.initial_scale", f.initial_scale)?;
             non_negative("params.fit_in.duration", f.duration)?;

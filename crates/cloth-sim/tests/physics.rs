@@ -369,3 +369,56 @@ fn report_cg_iterations() {
         );
     }
 }
+
+/// Contact holds (what the coupling passes for vertices resting on a body): a cloth held along
+/// +Y at every vertex with zero end velocity does not fall, keeps its in-plane freedom, and
+/// the holds' forces carry exactly its weight; sticking holds fix all three directions.
+#[test]
+fn contact_holds_carry_the_weight_and_keep_the_tangent_plane_free() {
+    use cloth_sim::ContactHold;
+    // The rectangle spans (−Y, Z) about its placement; lay it flat in (X, Z).
+    let mut g = square(0.2, 0.02);
+    for p in &mut g.positions {
+        *p = DVec3::new(-p.y, 0.0, p.z);
+    }
+    let params = ClothParams {
+        gravity: DVec3::new(0.0, -9.81, 0.0),
+        ..Default::default()
+    };
+    let mut c = Cloth::from_garment(g, cotton(), params).expect("build");
+    let n = c.x.len() as u32;
+    // A sideways velocity the plane holds must leave alone.
+    for v in &mut c.v {
+        *v = DVec3::new(0.1, 0.0, 0.0);
+    }
+    let hold = |stick: bool| {
+        (0..n).map(move |i| ContactHold {
+            vertex: i,
+            normal: DVec3::Y,
+            velocity: DVec3::ZERO,
+            stick,
+        })
+    };
+    c.set_contact_constraints(hold(false));
+    c.step(1.0 / 60.0).expect("step");
+    assert!(c.v.iter().all(|v| v.y.abs() < 1e-12), "held vertices fell");
+    assert!(
+        c.v.iter().all(|v| (v.x - 0.1).abs() < 1e-9),
+        "the tangent plane must stay free"
+    );
+    let weight: f64 = c.mass.iter().sum::<f64>() * 9.81;
+    let carried: DVec3 = c.contact_forces().iter().map(|(_, f)| *f).sum();
+    assert_eq!(c.contact_forces().len(), n as usize);
+    assert!(
+        (carried.y - weight).abs() < 1e-9 * weight && carried.x.abs() < 1e-9 * weight,
+        "holds carry {carried:?}, weight {weight}"
+    );
+    // Sticking holds: the body's velocity in full.
+    c.set_contact_constraints(hold(true));
+    c.step(1.0 / 60.0).expect("step");
+    assert!(c.v.iter().all(|v| v.length() < 1e-12));
+    // Holds last one step only.
+    c.step(1.0 / 60.0).expect("step");
+    assert!(c.contact_forces().is_empty());
+    assert!(c.v.iter().any(|v| v.y < -0.1));
+}

@@ -18,7 +18,7 @@ use crate::dph::{Dph, DphError, PrismBand, SurfaceHit};
 use crate::exchange::{
     ClothSide, ContactParams, SkinSurface, contact_reactions, exchange, max_penetration,
 };
-use cloth_sim::Cloth;
+use cloth_sim::{Cloth, ContactHold};
 use crossbeam_channel::{Receiver, Sender, unbounded};
 use glam::{DMat3, DVec3};
 use skin_sim::SkinBody;
@@ -532,12 +532,12 @@ fn cloth_worker(
     let triangles = cloth.triangles.clone();
     let mut cloth_k = vec![0.0; cloth.x.len()];
     let mut cloth_load = vec![0.0; cloth.x.len()];
-    let mut resting: Vec<(u32, DVec3, f64)> = Vec::new();
+    let mut holds: Vec<ContactHold> = Vec::new();
     while let Ok(cmd) = rx.recv() {
         match cmd {
             ClothCmd::Step(dt) => {
                 let t0 = Instant::now();
-                cloth.set_contact_constraints(resting.drain(..));
+                cloth.set_contact_constraints(holds.drain(..));
                 if let Err(e) = cloth.step(dt) {
                     let _ = tx.send(ClothReply::Failed(e.into()));
                     return;
@@ -549,10 +549,11 @@ fn cloth_worker(
                 // The garment is put on frictionless: during its fit-in phase it must be free
                 // to slide into place as it shrinks (a real garment is pulled on and smoothed);
                 // Coulomb friction applies from the end of the fit-in on.
-                let fitting = cloth
-                    .params()
-                    .fit_in
-                    .is_some_and(|f| cloth.time() < f.duration);
+                let fitting = !params.fit_in_friction
+                    && cloth
+                        .params()
+                        .fit_in
+                        .is_some_and(|f| cloth.time() < f.duration);
                 let step_params = ContactParams {
                     friction: if fitting { 0.0 } else { params.friction },
                     ..params
@@ -593,14 +594,17 @@ fn cloth_worker(
                 let penetration = max_penetration(&dph, &cloth.x, &mut hits);
                 if params.contact_constraints {
                     hold_pressing_vertices(
-                        &hits,
-                        &force,
-                        &inv_mass,
+                        HoldInputs {
+                            hits: &hits,
+                            force: &force,
+                            inv_mass: &inv_mass,
+                            cloth_v: &cloth.v,
+                            thickness: params.thickness,
+                            dt,
+                        },
                         &dph,
                         &surface.v,
-                        params.thickness,
-                        dt,
-                        &mut resting,
+                        &mut holds,
                     );
                 }
                 let _ = tx.send(ClothReply::Exchanged {
@@ -622,35 +626,45 @@ fn cloth_worker(
     }
 }
 
-/// Contact constraints for the next cloth step (beyond the paper; docs/model.md, "Contact
-/// constraints in the cloth solve"): every cloth vertex within twice the cloth thickness of
-/// the skin whose internal + gravity force presses into it is held, in the next implicit
-/// solve, to the normal velocity that ends the step at the contact offset above the skin
-/// point (moving with the skin's current velocity there), aimed at 0.99 × the thickness. Without this, the implicit step of a
-/// stiff tight garment jumps to its unconstrained equilibrium, centimetres inside the body,
-/// and only the position correction brings it back; the band then tunnels or its vertices,
-/// corrected along different facet normals, chatter. The factor 2 is hysteresis: a held
-/// vertex ends at the offset, so it stays held while it keeps pressing.
-#[allow(clippy::too_many_arguments)]
-fn hold_pressing_vertices(
-    hits: &[Option<SurfaceHit>],
-    force: &[DVec3],
-    inv_mass: &[f64],
-    dph: &Dph,
-    skin_v: &[DVec3],
+/// What [`hold_pressing_vertices`] reads.
+struct HoldInputs<'a> {
+    /// Per cloth vertex: its DPH hit after the exchange.
+    hits: &'a [Option<SurfaceHit>],
+    /// Internal + gravity force per cloth vertex at the corrected positions, N.
+    force: &'a [DVec3],
+    inv_mass: &'a [f64],
+    /// Cloth velocities after the exchange.
+    cloth_v: &'a [DVec3],
     thickness: f64,
     dt: f64,
-    out: &mut Vec<(u32, DVec3, f64)>,
+}
+
+/// Contact holds for the next cloth step (beyond the paper; docs/model.md, "Contact
+/// constraints in the cloth solve"): every cloth vertex within twice the cloth thickness of
+/// the skin whose internal + gravity force presses into it is held, in the next implicit
+/// solve, to the normal velocity that ends the step at 0.99 × the thickness above the skin
+/// point (moving with the skin's current normal velocity there), free in the tangent plane.
+/// Without this the implicit step of a stiff tight garment jumps to its unconstrained
+/// equilibrium, centimetres inside the body, and only the position correction brings it back;
+/// the band then tunnels, or its vertices, corrected along different facet normals, chatter.
+/// The factor 2 is hysteresis: a held vertex ends at the offset, so it stays held while it
+/// keeps pressing. Friction stays in the exchange (sticking holds were tried: see
+/// docs/model.md).
+fn hold_pressing_vertices(
+    inp: HoldInputs<'_>,
+    dph: &Dph,
+    skin_v: &[DVec3],
+    out: &mut Vec<ContactHold>,
 ) {
     out.clear();
     let tris = dph.triangles();
-    for (i, hit) in hits.iter().enumerate().take(force.len()) {
+    for (i, hit) in inp.hits.iter().enumerate().take(inp.force.len()) {
         let Some(h) = hit else { continue };
-        if inv_mass[i] <= 0.0 || h.signed_distance > 2.0 * thickness {
+        if inp.inv_mass[i] <= 0.0 || h.signed_distance > 2.0 * inp.thickness {
             continue;
         }
         let n = h.normal;
-        if force[i].dot(n) >= 0.0 {
+        if inp.force[i].dot(n) >= 0.0 {
             continue;
         }
         let t = tris[h.triangle as usize];
@@ -660,8 +674,13 @@ fn hold_pressing_vertices(
         // Aim just inside the contact distance, so the held vertex is a contact at the next
         // exchange (friction and the reaction see it); the correction that follows is 1 % of
         // the thickness.
-        let u = vs.dot(n) + (0.99 * thickness - h.signed_distance) / dt;
-        out.push((i as u32, n, u));
+        let normal_speed = vs.dot(n) + (0.99 * inp.thickness - h.signed_distance) / inp.dt;
+        out.push(ContactHold {
+            vertex: i as u32,
+            normal: n,
+            velocity: inp.cloth_v[i] + (normal_speed - inp.cloth_v[i].dot(n)) * n,
+            stick: false,
+        });
     }
 }
 

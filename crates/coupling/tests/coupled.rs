@@ -26,6 +26,18 @@ fn slab(rot: DMat3, size: f64, n: usize) -> SkinBody {
 
 /// A 10 cm square patch lying in the slab's plane (before rotation: y = `height`).
 fn patch(rot: DMat3, height: f64, gravity: DVec3) -> cloth_sim::Cloth {
+    patch_with(
+        rot,
+        height,
+        ClothParams {
+            gravity,
+            solver: LinearSolver::Cholesky,
+            ..ClothParams::default()
+        },
+    )
+}
+
+fn patch_with(rot: DMat3, height: f64, params: ClothParams) -> cloth_sim::Cloth {
     let mut g = garments::rectangle(
         0.1,
         0.1,
@@ -41,11 +53,6 @@ fn patch(rot: DMat3, height: f64, gravity: DVec3) -> cloth_sim::Cloth {
     for p in &mut g.positions {
         *p = rot * (lay * *p + DVec3::Y * height);
     }
-    let params = ClothParams {
-        gravity,
-        solver: LinearSolver::Cholesky,
-        ..ClothParams::default()
-    };
     ClothBuilder::new(g, Fabric::preset("cotton").expect("cotton"))
         .params(params)
         .build()
@@ -123,6 +130,52 @@ fn friction_sticks_below_and_slides_above_the_coulomb_angle() {
     assert!(
         slip > 10.0 * stick.abs() && slip > 0.01,
         "soft skin, μ < tan θ: only {slip} m/s"
+    );
+}
+
+/// A garment is put on frictionless unless `fit_in_friction` is set: on a 15° slope (well below
+/// the Coulomb angle of μ = 0.5) a patch inside a long fit-in phase slides freely at
+/// `g·sin θ` without it, and sticks with it.
+#[test]
+fn fit_in_friction_decides_whether_the_fit_in_phase_grips() {
+    let theta = 15.0_f64;
+    let run = |fit_in_friction: bool| {
+        let rot = DMat3::from_rotation_z(-theta.to_radians());
+        let skin = slab(rot, 0.6, 24);
+        let cloth = patch_with(
+            rot,
+            0.0012,
+            ClothParams {
+                gravity: DVec3::new(0.0, -9.81, 0.0),
+                solver: LinearSolver::Cholesky,
+                fit_in: Some(cloth_sim::FitIn {
+                    initial_scale: 1.0,
+                    duration: 10.0,
+                }),
+                ..ClothParams::default()
+            },
+        );
+        let p = ContactParams {
+            fit_in_friction,
+            ..contact(0.5)
+        };
+        let mut st = CoupledStepper::new(skin, cloth, p, band(), true).expect("stepper");
+        for _ in 0..30 {
+            st.step(1.0 / 60.0).expect("step");
+        }
+        let (_, cloth) = st.finish().expect("finish");
+        centroid(&cloth.v).dot(rot * DVec3::X)
+    };
+    let free = run(false);
+    let expect = 9.81 * theta.to_radians().sin() * 0.5;
+    assert!(
+        (free - expect).abs() < 0.1 * expect,
+        "frictionless fit-in: {free} m/s, expected {expect}"
+    );
+    let grip = run(true);
+    assert!(
+        grip.abs() < 1e-6,
+        "fit-in with friction slides at {grip} m/s"
     );
 }
 

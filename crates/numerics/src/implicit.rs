@@ -25,16 +25,17 @@ pub enum LinearSolver {
     Cholesky,
 }
 
-/// A one-direction velocity constraint (Baraff & Witkin 1998 §5.3, a contact): vertex
-/// `vertex` keeps `Δv·normal = dv_normal`, free in the plane perpendicular to `normal`.
+/// A velocity constraint on one vertex for one solve (Baraff & Witkin 1998 §5.3; a contact).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DirectionConstraint {
     /// The constrained vertex (block row).
     pub vertex: u32,
-    /// Unit normal of the constrained direction.
-    pub normal: DVec3,
-    /// Prescribed `Δv·normal`, m/s.
-    pub dv_normal: f64,
+    /// `Some(n)`: only `Δv·n` is prescribed (a sliding contact, free in the plane
+    /// perpendicular to `n`; `n` need not be unit length). `None`: all of `Δv` is prescribed
+    /// (a sticking contact).
+    pub normal: Option<DVec3>,
+    /// The prescribed `Δv` (for a plane constraint only its part along `n` counts), m/s.
+    pub dv: DVec3,
 }
 
 /// The implicit-Euler linear system of one step, on a pattern built once.
@@ -47,10 +48,16 @@ pub struct ImplicitSystem {
     h: f64,
     cg: CgWorkspace,
     cholesky: Option<CholeskySolver>,
-    /// Per row: the constrained normal of a [`DirectionConstraint`] (zero: none).
-    dir_normal: Vec<DVec3>,
-    /// Per row: the prescribed part `z = n·(Δv·n)` of `Δv`.
+    /// Per row: whether a [`DirectionConstraint`] holds it, its filter `S` (`I − n nᵀ` or 0)
+    /// and the prescribed part `z` of `Δv`.
+    dir_on: Vec<bool>,
+    dir_s: Vec<DMat3>,
     dir_z: Vec<DVec3>,
+    /// The constrained rows before the transform (blocks in pattern order, then `b`), for
+    /// [`ImplicitSystem::constraint_forces`].
+    dir_rows: Vec<u32>,
+    dir_row_blocks: Vec<DMat3>,
+    dir_row_rhs: Vec<DVec3>,
     scratch: Vec<DVec3>,
 }
 
@@ -65,39 +72,65 @@ impl ImplicitSystem {
             h: 0.0,
             cg: CgWorkspace::default(),
             cholesky: None,
-            dir_normal: Vec::new(),
+            dir_on: Vec::new(),
+            dir_s: Vec::new(),
             dir_z: Vec::new(),
+            dir_rows: Vec::new(),
+            dir_row_blocks: Vec::new(),
+            dir_row_rhs: Vec::new(),
             scratch: Vec::new(),
         }
     }
 
-    /// Restricts the rows of `constraints` to their planes before a solve, by transforming the
-    /// assembled system: with `S_i = I − n nᵀ` on constrained rows (identity elsewhere) and
-    /// `z` the prescribed normal parts, `Δv = S·u + z` where
-    /// `(S·A·S + (I − S)·α)·u = S·(b − A·z)`. The matrix stays symmetric positive definite on
-    /// the same pattern (so a Cholesky symbolic factorisation is reused) and its `(I − S)` part
-    /// of `u` is zero. Call [`ImplicitSystem::finish_direction_constraints`] on the solution.
+    /// Holds the rows of `constraints` to their prescribed velocities in the next solve, by
+    /// transforming the assembled system: with `S_i` the row's filter (`I − n nᵀ` for a plane
+    /// constraint, `0` for a fixed one, identity for free rows) and `z` the prescribed parts,
+    /// `Δv = S·u + z` where `(S·A·S + α(I − S))·u = S·(b − A·z)`. The matrix stays symmetric
+    /// positive definite on the same pattern (so a Cholesky symbolic factorisation is
+    /// reused). Call [`ImplicitSystem::finish_direction_constraints`] on the solution.
     /// Rows that [`ImplicitSystem::solve`] treats as fully constrained must not be listed;
-    /// constraints on out-of-range rows or with a zero normal are ignored.
+    /// out-of-range rows, zero normals and non-finite values are ignored; a later constraint
+    /// on the same row replaces an earlier one.
     pub fn apply_direction_constraints(&mut self, constraints: &[DirectionConstraint]) {
         let n = self.rhs.len();
-        self.dir_normal.clear();
-        self.dir_normal.resize(n, DVec3::ZERO);
+        self.dir_on.clear();
+        self.dir_on.resize(n, false);
+        self.dir_s.clear();
+        self.dir_s.resize(n, DMat3::IDENTITY);
         self.dir_z.clear();
         self.dir_z.resize(n, DVec3::ZERO);
-        let mut any = false;
+        self.dir_rows.clear();
+        self.dir_row_blocks.clear();
+        self.dir_row_rhs.clear();
         for c in constraints {
             let i = c.vertex as usize;
-            let Some(nrm) = c.normal.try_normalize() else {
+            if i >= n || !c.dv.is_finite() {
                 continue;
+            }
+            let (filter, z) = match c.normal {
+                Some(nrm) => {
+                    let Some(nrm) = nrm.try_normalize() else {
+                        continue;
+                    };
+                    (DMat3::IDENTITY - outer(nrm), nrm * nrm.dot(c.dv))
+                }
+                None => (DMat3::ZERO, c.dv),
             };
-            if i < n && c.dv_normal.is_finite() {
-                self.dir_normal[i] = nrm;
-                self.dir_z[i] = nrm * c.dv_normal;
-                any = true;
+            self.dir_on[i] = true;
+            self.dir_s[i] = filter;
+            self.dir_z[i] = z;
+        }
+        let pattern = self.matrix.pattern.clone();
+        for i in 0..n {
+            if self.dir_on[i] {
+                let (lo, hi) = pattern.row_range(i);
+                self.dir_rows.push(i as u32);
+                self.dir_row_blocks
+                    .extend_from_slice(&self.matrix.blocks[lo..hi]);
+                self.dir_row_rhs.push(self.rhs[i]);
             }
         }
-        if !any {
+        if self.dir_rows.is_empty() {
             return;
         }
         // b ← b − A·z
@@ -106,48 +139,74 @@ impl ImplicitSystem {
         for (b, az) in self.rhs.iter_mut().zip(&self.scratch) {
             *b -= *az;
         }
-        let filter =
-            |nrm: DVec3| DMat3::IDENTITY - DMat3::from_cols(nrm * nrm.x, nrm * nrm.y, nrm * nrm.z);
-        let pattern = self.matrix.pattern.clone();
         for i in 0..n {
             let (lo, hi) = pattern.row_range(i);
-            let ni = self.dir_normal[i];
+            let on_i = self.dir_on[i];
             for slot in lo..hi {
-                let nj = self.dir_normal[pattern.col(slot) as usize];
-                if ni == DVec3::ZERO && nj == DVec3::ZERO {
+                let j = pattern.col(slot) as usize;
+                if !on_i && !self.dir_on[j] {
                     continue;
                 }
                 let mut m = self.matrix.blocks[slot];
-                if ni != DVec3::ZERO {
-                    m = filter(ni) * m;
+                if on_i {
+                    m = self.dir_s[i] * m;
                 }
-                if nj != DVec3::ZERO {
-                    m *= filter(nj);
+                if self.dir_on[j] {
+                    m *= self.dir_s[j];
                 }
                 self.matrix.blocks[slot] = m;
             }
-            if ni != DVec3::ZERO {
+            if on_i {
                 let d = pattern.diag_slot(i);
-                // The removed direction gets the row's own scale, for conditioning.
-                let alpha = {
-                    let b = self.matrix.blocks[d];
-                    ((b.x_axis.x + b.y_axis.y + b.z_axis.z) / 2.0).max(f64::MIN_POSITIVE)
-                };
-                self.matrix.blocks[d] += alpha * DMat3::from_cols(ni * ni.x, ni * ni.y, ni * ni.z);
-                let r = self.rhs[i];
-                self.rhs[i] = r - ni * ni.dot(r);
+                // The removed directions get the row's mass scale, for conditioning.
+                let scale = self.dir_row_scale(i);
+                self.matrix.blocks[d] += scale * (DMat3::IDENTITY - self.dir_s[i]);
+                self.rhs[i] = self.dir_s[i] * self.rhs[i];
             }
         }
+    }
+
+    /// Trace/3 of row `i`'s saved (untransformed) diagonal block, at least the smallest
+    /// positive number.
+    fn dir_row_scale(&self, i: usize) -> f64 {
+        let k = self.dir_rows.partition_point(|&r| (r as usize) < i);
+        let pattern = &self.matrix.pattern;
+        let mut offset = 0;
+        for &r in &self.dir_rows[..k] {
+            let (lo, hi) = pattern.row_range(r as usize);
+            offset += hi - lo;
+        }
+        let (lo, _) = pattern.row_range(i);
+        let b = self.dir_row_blocks[offset + pattern.diag_slot(i) - lo];
+        ((b.x_axis.x + b.y_axis.y + b.z_axis.z) / 3.0).max(f64::MIN_POSITIVE)
     }
 
     /// Completes a solve after [`ImplicitSystem::apply_direction_constraints`]:
     /// `Δv_i = S_i·u_i + z_i` on the constrained rows (exact even when the solver stopped at
     /// a tolerance).
     pub fn finish_direction_constraints(&self, dv: &mut [DVec3]) {
-        for ((d, &nrm), &z) in dv.iter_mut().zip(&self.dir_normal).zip(&self.dir_z) {
-            if nrm != DVec3::ZERO {
-                *d = *d - nrm * nrm.dot(*d) + z;
+        for (i, d) in dv.iter_mut().enumerate() {
+            if self.dir_on.get(i).copied().unwrap_or(false) {
+                *d = self.dir_s[i] * *d + self.dir_z[i];
             }
+        }
+    }
+
+    /// The force each constraint of the last [`ImplicitSystem::apply_direction_constraints`]
+    /// exerted on its vertex over the step, N: `(A·Δv − b)_i / h` with the untransformed row,
+    /// for the finished solution `dv`. Appended to `out` as `(vertex, force)` in row order.
+    pub fn constraint_forces(&self, dv: &[DVec3], out: &mut Vec<(u32, DVec3)>) {
+        let pattern = &self.matrix.pattern;
+        let mut offset = 0;
+        for (k, &r) in self.dir_rows.iter().enumerate() {
+            let (lo, hi) = pattern.row_range(r as usize);
+            let mut acc = -self.dir_row_rhs[k];
+            for slot in lo..hi {
+                acc += self.dir_row_blocks[offset + slot - lo] * dv[pattern.col(slot) as usize];
+            }
+            offset += hi - lo;
+            let h = if self.h > 0.0 { self.h } else { 1.0 };
+            out.push((r, acc / h));
         }
     }
 
@@ -236,9 +295,59 @@ impl ImplicitSystem {
     }
 }
 
+fn outer(n: DVec3) -> DMat3 {
+    DMat3::from_cols(n * n.x, n * n.y, n * n.z)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A fully fixed row: the free row solves `A₁₁·Δv₁ = b₁ − A₁₀·z`, the fixed one gets `z`,
+    /// and the constraint force is the fixed row's residual over `h`.
+    #[test]
+    fn fixed_constraint_eliminates_the_row_and_reports_its_force() {
+        let p = Arc::new(BlockPattern::symmetric(2, [(0, 1)]));
+        let mut sys = ImplicitSystem::new(p.clone());
+        let h = 0.02;
+        let k = DMat3::from_cols_array(&[-60.0, 5.0, 0.0, 5.0, -45.0, 1.0, 0.0, 1.0, -50.0]);
+        let z = DVec3::new(0.3, -0.2, 0.1);
+        let assemble = |sys: &mut ImplicitSystem| {
+            sys.begin(h, &[0.2, 0.4]);
+            sys.add_force(0, DVec3::new(0.5, 1.0, -1.0));
+            sys.add_force(1, DVec3::new(-2.0, 0.3, 0.7));
+            let (s00, s11) = (p.diag_slot(0), p.diag_slot(1));
+            let (s01, s10) = (p.slot(0, 1).expect("slot"), p.slot(1, 0).expect("slot"));
+            sys.add_dfdx(0, s00, k, DVec3::ZERO);
+            sys.add_dfdx(0, s01, -k, DVec3::ZERO);
+            sys.add_dfdx(1, s10, -k, DVec3::ZERO);
+            sys.add_dfdx(1, s11, k, DVec3::ZERO);
+        };
+        assemble(&mut sys);
+        let (a11, a10, a00, a01) = (
+            sys.matrix.blocks[p.diag_slot(1)],
+            sys.matrix.blocks[p.slot(1, 0).expect("slot")],
+            sys.matrix.blocks[p.diag_slot(0)],
+            sys.matrix.blocks[p.slot(0, 1).expect("slot")],
+        );
+        let (b0, b1) = (sys.rhs[0], sys.rhs[1]);
+        let want1 = a11.inverse() * (b1 - a10 * z);
+        let want_force = (a00 * z + a01 * want1 - b0) / h;
+        sys.apply_direction_constraints(&[DirectionConstraint {
+            vertex: 0,
+            normal: None,
+            dv: z,
+        }]);
+        let mut dv = [DVec3::ZERO; 2];
+        sys.solve(&LinearSolver::Cholesky, &[false, false], &mut dv)
+            .expect("solve");
+        sys.finish_direction_constraints(&mut dv);
+        assert!((dv[0] - z).length() < 1e-14);
+        assert!((dv[1] - want1).length() < 1e-12, "{:?} vs {want1:?}", dv[1]);
+        let mut f = Vec::new();
+        sys.constraint_forces(&dv, &mut f);
+        assert!((f[0].1 - want_force).length() < 1e-9 * want_force.length());
+    }
 
     /// Two particles joined by a stiff spring, one constrained along x: the transformed system
     /// gives the minimiser of the step's quadratic energy over the constrained set (checked
@@ -329,12 +438,22 @@ mod tests {
             assemble(&mut sys);
             sys.apply_direction_constraints(&[DirectionConstraint {
                 vertex: 0,
-                normal: nrm * 3.0,
-                dv_normal: dvn,
+                normal: Some(nrm * 3.0),
+                dv: nrm * dvn + nrm.any_orthonormal_vector() * 5.0,
             }]);
             let mut dv = [DVec3::ZERO; 2];
             sys.solve(&solver, &[false, false], &mut dv).expect("solve");
             sys.finish_direction_constraints(&mut dv);
+            // The constraint force is along the normal only, and balances the row.
+            let mut f = Vec::new();
+            sys.constraint_forces(&dv, &mut f);
+            assert_eq!(f.len(), 1);
+            assert_eq!(f[0].0, 0);
+            assert!(
+                f[0].1.reject_from(nrm).length() < 1e-7 * f[0].1.length().max(1.0),
+                "{solver:?}: tangential constraint force {:?}",
+                f[0].1
+            );
             assert!(
                 (dv[0].dot(nrm) - dvn).abs() < 1e-14,
                 "{solver:?}: constraint"
