@@ -50,6 +50,25 @@ pub struct Report {
     pub rigid_skin: bool,
     pub interrupted: bool,
     pub repair: Option<skin_sim::layers::RepairReport>,
+    /// The same garment on the rigid body (`compare_rigid` scenes).
+    pub rigid_baseline: Option<RigidBaseline>,
+    /// Final garment positions (not serialised).
+    #[serde(skip)]
+    pub final_cloth_x: Vec<DVec3>,
+}
+
+/// The garment on the rigid body beside the soft-tissue run (paper Fig. 5a/6a vs 5b/6b).
+#[derive(Clone, Debug, Serialize, Default)]
+pub struct RigidBaseline {
+    pub contacts_last_step: usize,
+    pub p95_pressure_kpa: f64,
+    pub mean_pressure_kpa: f64,
+    pub max_strain: f64,
+    pub mean_strain: f64,
+    /// Largest and mean depth of the garment's vertices below the unloaded skin, m (≈ 0 on
+    /// the rigid body; compare `garment.max_sink_m`).
+    pub max_sink_m: f64,
+    pub mean_sink_m: f64,
 }
 
 #[derive(Clone, Debug, Serialize, Default)]
@@ -88,6 +107,10 @@ pub struct GarmentReport {
     /// Area-weighted mean over the garment of each triangle's larger warp/weft stretch
     /// (compression counted as 0).
     pub mean_strain: f64,
+    /// Largest and mean depth of the garment's vertices below the unloaded skin, m
+    /// (`compare_rigid` scenes).
+    pub max_sink_m: Option<f64>,
+    pub mean_sink_m: Option<f64>,
     /// Centroid of the most stretched garment triangle, m.
     pub max_strain_at_m: Option<[f64; 3]>,
     /// How a fitted band was sized from the body (fitted bands only).
@@ -251,6 +274,76 @@ pub fn build_cloth(scene: &Scene, body: &SkinBody) -> Result<(Cloth, Option<Band
             width,
             radius,
         } => garments::band(*circumference, *width, res, *radius, pl),
+        GarmentShape::FittedTube {
+            length,
+            tightness,
+            ease,
+            clearance,
+        } => {
+            let skin: Vec<DVec3> = body
+                .skin_vertex_ids()
+                .iter()
+                .map(|&i| body.mesh.positions[i as usize])
+                .collect();
+            let tris = body.skin_triangles();
+            let (axis, _, _) = pl.frame().context("in `garment.placement`")?;
+            let top = measure_girth(&skin, tris, pl, 0.0)?;
+            // Sections every 5 mm down the length: the widest girth (and where), and the
+            // widest radius about the top section's centre line.
+            let steps = (length / 0.005).ceil().max(1.0) as usize;
+            let (mut widest, mut widest_at, mut max_r) = (top.girth, 0.0, top.max_radius);
+            for k in 1..=steps {
+                let d = length * k as f64 / steps as f64;
+                let at = cloth_sim::Placement {
+                    centre: top.centre - axis * d,
+                    axis: pl.axis,
+                };
+                if let Ok(m) = measure_girth(&skin, tris, at, 0.0) {
+                    if m.girth > widest {
+                        widest = m.girth;
+                        widest_at = d;
+                    }
+                    max_r = max_r.max(m.max_radius + (m.centre - at.centre).length());
+                }
+            }
+            let c_top = top.girth * (1.0 - tightness);
+            let c_wide = widest * (1.0 + ease);
+            let c_bottom = if widest_at > 0.0 {
+                c_top + (c_wide - c_top) * length / widest_at
+            } else {
+                c_top.max(c_wide)
+            };
+            let size = garments::TubeSize {
+                top_circumference: c_top,
+                bottom_circumference: c_bottom,
+                length: *length,
+            };
+            // Start every ring outside the widest skin radius (the fit-in scales the
+            // generated cone about its top centre).
+            let start = std::f64::consts::TAU * (max_r + clearance)
+                / (c_top.min(c_bottom) * params.size_factor);
+            if params.fit_in.is_none() {
+                params.fit_in = Some(cloth_sim::FitIn {
+                    initial_scale: start.max(1.0),
+                    duration: 0.5,
+                });
+            }
+            fit = Some(BandFit {
+                body_girth_m: top.girth,
+                rest_circumference_m: c_top * params.size_factor,
+                generated_radius_m: c_top / std::f64::consts::TAU,
+                centre: top.centre.to_array(),
+                fit_in_initial_scale: params.fit_in.map_or(1.0, |f| f.initial_scale),
+            });
+            garments::tube(
+                size,
+                res,
+                cloth_sim::Placement {
+                    centre: top.centre,
+                    axis: pl.axis,
+                },
+            )
+        }
         GarmentShape::Tube(s) => garments::tube(*s, res, pl),
         GarmentShape::Trousers(s) => garments::trousers(*s, res, pl),
         GarmentShape::Bra(s) => garments::bra(*s, res, pl),
@@ -564,6 +657,8 @@ pub fn run(
         },
         max_seam_gap_m: cloth.max_seam_gap(),
         band_fit,
+        max_sink_m: None,
+        mean_sink_m: None,
     };
     let skin_now = skin_surface(&skin, &skin.x);
     let disp: Vec<f64> = (0..skin_now.len())
@@ -576,6 +671,50 @@ pub fn run(
     if report.volume.total_change_rel.is_nan() {
         bail!("the tissue volume became NaN: the simulation blew up; lower dt or the stiffnesses");
     }
+    report.final_cloth_x = cloth.x.clone();
+    let rigid_x = if scene.compare_rigid
+        && !opts.no_skin
+        && !opts.no_pictures
+        && !report.interrupted
+        && out.is_some()
+    {
+        if !opts.quiet {
+            println!(
+                "{}: the same garment on the rigid body (compare_rigid)",
+                scene.name
+            );
+        }
+        let r = run(
+            scene,
+            None,
+            &RunOptions {
+                steps: opts.steps,
+                no_skin: true,
+                quiet: true,
+                no_pictures: true,
+            },
+            stop.clone(),
+        )
+        .context("the rigid-body comparison run (compare_rigid)")?;
+        let sink_soft = garment_sink(&cloth.x, &skin_rest, &skin_tris, thickness)?;
+        let sink_rigid = garment_sink(&r.final_cloth_x, &skin_rest, &skin_tris, thickness)?;
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+        let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+        report.garment.max_sink_m = Some(max(&sink_soft));
+        report.garment.mean_sink_m = Some(mean(&sink_soft));
+        report.rigid_baseline = Some(RigidBaseline {
+            contacts_last_step: r.contact.contacts_last_step,
+            p95_pressure_kpa: r.contact.p95_pressure_kpa,
+            mean_pressure_kpa: r.contact.mean_pressure_kpa,
+            max_strain: r.garment.max_strain,
+            mean_strain: r.garment.mean_strain,
+            max_sink_m: max(&sink_rigid),
+            mean_sink_m: mean(&sink_rigid),
+        });
+        Some((r.final_cloth_x, sink_soft))
+    } else {
+        None
+    };
     if let Some(o) = out {
         write_outputs(
             o,
@@ -591,9 +730,32 @@ pub fn run(
             &frames_cloth,
             &times,
             opts,
+            rigid_x
+                .as_ref()
+                .map(|(x, sink)| (x.as_slice(), sink.as_slice(), skin_rest.as_slice())),
         )?;
     }
     Ok(report)
+}
+
+/// Per garment vertex, how far it sits below the unloaded skin: `max(0, thickness − d)` with
+/// `d` its signed distance to the rest skin surface (a DPH over `skin_rest`, 5 cm inside).
+/// On the rigid body this is 0 wherever contact holds; on soft tissue it is how deep the
+/// garment sank into the body (paper Fig. 5/6: the garment with and without soft tissue).
+fn garment_sink(
+    x: &[DVec3],
+    skin_rest: &[DVec3],
+    skin_tris: &[[u32; 3]],
+    thickness: f64,
+) -> Result<Vec<f64>> {
+    let band = PrismBand::new(0.02_f64.max(thickness), 0.05)?;
+    let dph = coupling::Dph::build(skin_rest, skin_tris, band)?;
+    let mut hits = Vec::new();
+    dph.query_batch(x, &mut hits);
+    Ok(hits
+        .iter()
+        .map(|h| h.map_or(0.0, |h| (thickness - h.signed_distance).max(0.0)))
+        .collect())
 }
 
 fn write_outputs(
@@ -610,6 +772,7 @@ fn write_outputs(
     frames_cloth: &[Vec<DVec3>],
     times: &[f64],
     opts: &RunOptions,
+    rigid: Option<(&[DVec3], &[f64], &[DVec3])>,
 ) -> Result<()> {
     let json = serde_json::to_string_pretty(report)?;
     std::fs::write(o.join("report.json"), json)
@@ -711,7 +874,19 @@ fn write_outputs(
         .save_png(o.join("displacement.png"))?;
     // 3. pressure map
     let pk: Vec<f64> = pressure.iter().map(|p| p / 1e3).collect();
-    let pmax = pk.iter().fold(1e-3f64, |m, p| m.max(*p));
+    // Colour scale up to the 99th percentile of the loaded triangles, so one hot triangle does
+    // not wash out the map; the title gives the peak.
+    let peak = pk.iter().fold(0.0f64, |m, p| m.max(*p));
+    let pmax = {
+        let mut loaded: Vec<f64> = pk.iter().copied().filter(|&p| p > 0.0).collect();
+        loaded.sort_by(f64::total_cmp);
+        loaded
+            .get((loaded.len() as f64 * 0.99) as usize)
+            .or(loaded.last())
+            .copied()
+            .unwrap_or(0.0)
+            .max(1e-3)
+    };
     let mut rs = RenderScene::new();
     rs.add_mesh(MeshLayer::new(
         skin_now,
@@ -729,7 +904,7 @@ fn write_outputs(
             unit: "kPa",
             scale: 1.0,
         })
-        .with_title(&title("contact pressure"))
+        .with_title(&title(&format!("contact pressure, peak {peak:.1} kPa")))
         .save_png(o.join("pressure.png"))?;
     // 4. garment strain map
     let strain: Vec<f64> = cloth
@@ -762,7 +937,54 @@ fn write_outputs(
         })
         .with_title(&title("garment strain"))
         .save_png(o.join("strain.png"))?;
-    // 5. animation
+    // 5. with and without soft tissue (compare_rigid): the garment on the rigid body, and the
+    //    soft-tissue garment coloured by how deep it sank below the unloaded skin
+    if let Some((rigid_x, sink, skin_rest)) = rigid {
+        snug_output::write_obj(o.join("garment_rigid.obj"), rigid_x, &cloth.triangles, None)?;
+        let mut rs = RenderScene::new();
+        rs.add_mesh(MeshLayer::new(
+            skin_rest,
+            skin_tris,
+            Colouring::Uniform(skin_colour),
+        ));
+        rs.add_mesh(MeshLayer::new(
+            rigid_x,
+            &cloth.triangles,
+            Colouring::Uniform(cloth_colour),
+        ));
+        rs.render(&view)?
+            .with_title(&format!("{}: garment on the rigid body", scene.name))
+            .save_png(o.join("garment_rigid.png"))?;
+        let top = sink.iter().fold(1e-4f64, |m, s| m.max(*s));
+        let mut rs = RenderScene::new();
+        rs.add_mesh(MeshLayer::new(
+            skin_now,
+            skin_tris,
+            Colouring::Uniform(skin_colour),
+        ));
+        rs.add_mesh(MeshLayer::new(
+            &cloth.x,
+            &cloth.triangles,
+            Colouring::VertexScalar {
+                values: sink,
+                map: ColourMap::Viridis,
+                range: (0.0, top),
+            },
+        ));
+        rs.render(&view)?
+            .with_legend(Legend {
+                map: ColourMap::Viridis,
+                range: (0.0, top),
+                unit: "mm",
+                scale: 1000.0,
+            })
+            .with_title(&format!(
+                "{}: garment depth below the unloaded skin",
+                scene.name
+            ))
+            .save_png(o.join("garment_sink.png"))?;
+    }
+    // 6. animation
     GlbAnimation::new(times)
         .mesh(GlbMesh {
             name: "skin",

@@ -34,6 +34,11 @@ pub struct Scene {
     /// Camera for the pictures.
     #[serde(default)]
     pub camera: CameraSpec,
+    /// Also run the garment on the rigid body (the paper's Fig. 5a/6a baseline) and write the
+    /// with/without soft tissue pictures and `report.rigid_baseline` (default false; doubles
+    /// the garment's cost). Ignored by `--no-skin` runs and `table1`.
+    #[serde(default)]
+    pub compare_rigid: bool,
 }
 
 fn default_dt() -> f64 {
@@ -131,6 +136,10 @@ pub struct GarmentSpec {
     pub clip_below: Option<f64>,
 }
 
+fn default_ease() -> f64 {
+    0.02
+}
+
 fn default_clearance() -> f64 {
     0.005
 }
@@ -164,6 +173,23 @@ pub enum GarmentShape {
         tightness: f64,
         /// Gap between the generated circle and the widest point of the skin, m (default
         /// 0.005).
+        #[serde(default = "default_clearance")]
+        clearance: f64,
+    },
+    /// A skirt (truncated cone) sized from the body below `placement.centre`: its top edge is
+    /// `(1 − tightness)` times the skin's girth in the centre plane, and its circumference
+    /// grows linearly so that at the body's widest section within `length` (the hips) it is
+    /// `(1 + ease)` times that girth. Put on from outside the body (an automatic fit-in when
+    /// `params.fit_in` is not given).
+    FittedTube {
+        /// Length along the axis (down from the centre), m.
+        length: f64,
+        /// How much shorter than the girth the top edge is, in [0, 0.5).
+        tightness: f64,
+        /// How much longer than the widest girth the skirt is there, in [0, 1) (default 0.02).
+        #[serde(default = "default_ease")]
+        ease: f64,
+        /// Gap between the generated cone and the widest point of the skin, m (default 0.005).
         #[serde(default = "default_clearance")]
         clearance: f64,
     },
@@ -375,6 +401,26 @@ impl Scene {
                  by about 4)",
                 self.body.refine
             );
+        }
+        if let GarmentShape::FittedTube {
+            length,
+            tightness,
+            ease,
+            clearance,
+        } = self.garment.shape
+        {
+            if !(length > 0.0 && length < 3.0) {
+                bail!("field `garment.shape.length` = {length}: use a skirt length in (0, 3) m");
+            }
+            if !(0.0..0.5).contains(&tightness) {
+                bail!("field `garment.shape.tightness` = {tightness}: use a fraction in [0, 0.5)");
+            }
+            if !(0.0..1.0).contains(&ease) {
+                bail!("field `garment.shape.ease` = {ease}: use a fraction in [0, 1)");
+            }
+            if !(0.0..0.5).contains(&clearance) {
+                bail!("field `garment.shape.clearance` = {clearance}: use a gap in [0, 0.5) m");
+            }
         }
         self.body
             .material

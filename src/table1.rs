@@ -29,6 +29,20 @@ const ROWS: &[(&str, &str)] = &[
         "skirt (all regions): 40722 tets, 2.2 FPS, 70 / 20 / 10 %",
     ),
     ("scenes/belt.ron", "-"),
+    // Virtual humans (MakeHuman female; paper Fig. 2, 5, 7 on a scanned body).
+    (
+        "scenes/human-bracelet.ron",
+        "bracelet: 15360 tets, 10.9 FPS, 74 / 14 / 12 %",
+    ),
+    (
+        "scenes/human-skirt-m.ron",
+        "skirt (some regions): 15951 tets, 4.1 FPS, 67 / 8 / 25 %",
+    ),
+    (
+        "scenes/human-skirt-l.ron",
+        "skirt (some regions): 15951 tets, 4.1 FPS, 67 / 8 / 25 %",
+    ),
+    ("scenes/human-belt.ron", "-"),
 ];
 
 fn machine() -> String {

@@ -37,9 +37,17 @@ fn report(scene: &str, steps: Option<usize>, extra: &[&str]) -> serde_json::Valu
         "{scene}: {}",
         String::from_utf8_lossy(&o.stderr)
     );
-    let r =
+    let mut r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report"))
             .expect("json");
+    // Which pictures were written, for the tests that care.
+    let files: Vec<serde_json::Value> = std::fs::read_dir(&out)
+        .expect("out dir")
+        .filter_map(|e| e.ok())
+        .filter(|e| e.metadata().map(|m| m.len() > 0).unwrap_or(false))
+        .map(|e| e.file_name().to_string_lossy().into_owned().into())
+        .collect();
+    r["files"] = files.into();
     let _ = std::fs::remove_dir_all(&out);
     r
 }
@@ -95,6 +103,43 @@ fn skirt_m_squeezes_more_than_l() {
         f(&m, "garment", "mean_strain") > 1.5 * f(&l, "garment", "mean_strain"),
         "{m}\n{l}"
     );
+}
+
+/// Fig. 7 on the MakeHuman figure: the same body-fitted skirt in M and L (compare_rigid
+/// scenes, so the rigid-body baseline runs too). M presses harder, is stretched more and sinks
+/// deeper below the unloaded skin than L; on the rigid body neither sinks; no penetration and
+/// the tissue keeps its volume.
+#[test]
+fn human_skirt_m_squeezes_more_than_l() {
+    let m = report("scenes/human-skirt-m.ron", None, &[]);
+    let l = report("scenes/human-skirt-l.ron", None, &[]);
+    let f = |r: &serde_json::Value, a: &str, b: &str| r[a][b].as_f64().expect("number");
+    for r in [&m, &l] {
+        let t = f(r, "contact", "cloth_thickness_m");
+        assert!(f(r, "contact", "max_penetration_any_step_m") <= 0.1 * t);
+        assert!(f(r, "volume", "total_change_rel").abs() < 0.01);
+        assert!(f(r, "rigid_baseline", "max_sink_m") < 1e-6, "{r}");
+        assert!(
+            r["tets"].as_u64().expect("tets") >= 11_000,
+            "paper range 11k-41k"
+        );
+        let files = r["files"].as_array().expect("files");
+        for want in [
+            "garment.png",
+            "garment_rigid.png",
+            "garment_sink.png",
+            "displacement.png",
+        ] {
+            assert!(files.iter().any(|f| f == want), "{want} missing: {files:?}");
+        }
+    }
+    assert!(
+        f(&m, "contact", "p95_pressure_kpa") > 1.5 * f(&l, "contact", "p95_pressure_kpa"),
+        "{m}\n{l}"
+    );
+    assert!(f(&m, "garment", "mean_strain") > 1.2 * f(&l, "garment", "mean_strain"));
+    assert!(f(&m, "garment", "max_sink_m") > 2.0 * f(&l, "garment", "max_sink_m"));
+    assert!(f(&m, "skin", "max_indentation_m") > f(&l, "skin", "max_indentation_m"));
 }
 
 /// Paper Fig. 5a/6a: on the rigid body the same garment cannot move the skin.
