@@ -288,22 +288,28 @@ pub fn build_cloth(scene: &Scene, body: &SkinBody) -> Result<(Cloth, Option<Band
             let tris = body.skin_triangles();
             let (axis, _, _) = pl.frame().context("in `garment.placement`")?;
             let top = measure_girth(&skin, tris, pl, 0.0)?;
-            // Sections every 5 mm down the length: the widest girth (and where), and the
-            // widest radius about the top section's centre line.
+            // Sections every 5 mm down the length: the widest girth and where it is.
+            let section_at = |d: f64| {
+                measure_girth(
+                    &skin,
+                    tris,
+                    cloth_sim::Placement {
+                        centre: top.centre - axis * d,
+                        axis: pl.axis,
+                    },
+                    0.0,
+                )
+                .ok()
+            };
             let steps = (length / 0.005).ceil().max(1.0) as usize;
-            let (mut widest, mut widest_at, mut max_r) = (top.girth, 0.0, top.max_radius);
+            let (mut widest, mut widest_at) = (top.girth, 0.0);
             for k in 1..=steps {
                 let d = length * k as f64 / steps as f64;
-                let at = cloth_sim::Placement {
-                    centre: top.centre - axis * d,
-                    axis: pl.axis,
-                };
-                if let Ok(m) = measure_girth(&skin, tris, at, 0.0) {
+                if let Some(m) = section_at(d) {
                     if m.girth > widest {
                         widest = m.girth;
                         widest_at = d;
                     }
-                    max_r = max_r.max(m.max_radius + (m.centre - at.centre).length());
                 }
             }
             let c_top = top.girth * (1.0 - tightness);
@@ -318,16 +324,31 @@ pub fn build_cloth(scene: &Scene, body: &SkinBody) -> Result<(Cloth, Option<Band
                 bottom_circumference: c_bottom,
                 length: *length,
             };
-            // Start every ring outside the widest skin radius (the fit-in scales the
-            // generated cone about its top centre).
-            let start = std::f64::consts::TAU * (max_r + clearance)
-                / (c_top.min(c_bottom) * params.size_factor);
+            // Start every ring just outside the skin at its own height: ring k (depth d_k,
+            // rest circumference C_k) is placed at radius r_k = r_max(d_k) + clearance. The
+            // fit-in starts the rest shape at s = max_k 2π·r_k / C_k (so no ring starts
+            // stretched) and scales the initial geometry about the top centre by s, so the
+            // generated positions are pre-divided by s.
+            let ring_radius = |d: f64| {
+                section_at(d).map(|m| {
+                    m.max_radius + (m.centre - (top.centre - axis * d)).length() + clearance
+                })
+            };
+            let mut start: f64 = 1.0;
+            for k in 0..=steps {
+                let d = length * k as f64 / steps as f64;
+                let c = c_top + (c_bottom - c_top) * d / length;
+                if let Some(r) = ring_radius(d) {
+                    start = start.max(std::f64::consts::TAU * r / (c * params.size_factor));
+                }
+            }
             if params.fit_in.is_none() {
                 params.fit_in = Some(cloth_sim::FitIn {
-                    initial_scale: start.max(1.0),
+                    initial_scale: start,
                     duration: 0.5,
                 });
             }
+            let s0 = params.rest_scale(0.0);
             fit = Some(BandFit {
                 body_girth_m: top.girth,
                 rest_circumference_m: c_top * params.size_factor,
@@ -335,14 +356,23 @@ pub fn build_cloth(scene: &Scene, body: &SkinBody) -> Result<(Cloth, Option<Band
                 centre: top.centre.to_array(),
                 fit_in_initial_scale: params.fit_in.map_or(1.0, |f| f.initial_scale),
             });
-            garments::tube(
-                size,
-                res,
-                cloth_sim::Placement {
-                    centre: top.centre,
-                    axis: pl.axis,
-                },
-            )
+            let placed = cloth_sim::Placement {
+                centre: top.centre,
+                axis: pl.axis,
+            };
+            garments::tube(size, res, placed).map(|mut g| {
+                for p in &mut g.positions {
+                    let rel = *p - top.centre;
+                    let d = -rel.dot(axis);
+                    let radial = (rel + axis * d).normalize_or_zero();
+                    let c = c_top + (c_bottom - c_top) * (d / length).clamp(0.0, 1.0);
+                    let r = ring_radius(d)
+                        .unwrap_or(c / std::f64::consts::TAU)
+                        .max(c * params.size_factor * s0 / std::f64::consts::TAU);
+                    *p = top.centre + (-axis * d + radial * r) / s0;
+                }
+                g
+            })
         }
         GarmentShape::Tube(s) => garments::tube(*s, res, pl),
         GarmentShape::Trousers(s) => garments::trousers(*s, res, pl),

@@ -186,7 +186,8 @@ pub enum GarmentShape {
         length: f64,
         /// How much shorter than the girth the top edge is, in [0, 0.5).
         tightness: f64,
-        /// How much longer than the widest girth the skirt is there, in [0, 1) (default 0.02).
+        /// How much longer than the widest girth the garment is there, in [−0.5, 1) (default
+        /// 0.02; negative presses the widest part, e.g. a bandeau over the bust).
         #[serde(default = "default_ease")]
         ease: f64,
         /// Gap between the generated cone and the widest point of the skin, m (default 0.005).
@@ -415,8 +416,11 @@ impl Scene {
             if !(0.0..0.5).contains(&tightness) {
                 bail!("field `garment.shape.tightness` = {tightness}: use a fraction in [0, 0.5)");
             }
-            if !(0.0..1.0).contains(&ease) {
-                bail!("field `garment.shape.ease` = {ease}: use a fraction in [0, 1)");
+            if !(-0.5..1.0).contains(&ease) {
+                bail!(
+                    "field `garment.shape.ease` = {ease}: use a fraction in [-0.5, 1) (negative: \
+                     tighter than the widest girth, e.g. a bandeau over the bust)"
+                );
             }
             if !(0.0..0.5).contains(&clearance) {
                 bail!("field `garment.shape.clearance` = {clearance}: use a gap in [0, 0.5) m");

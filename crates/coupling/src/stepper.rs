@@ -31,25 +31,51 @@ use std::time::Instant;
 pub enum CouplingError {
     /// The skin engine failed.
     #[error("skin engine: {0}")]
-    Skin(#[from] skin_sim::SkinError),
+    Skin(skin_sim::SkinError),
     /// The cloth engine failed.
     #[error("cloth engine: {0}")]
-    Cloth(#[from] cloth_sim::ClothError),
+    Cloth(cloth_sim::ClothError),
     /// The DPH could not be built or refitted.
     #[error("distance prism hierarchy: {0}")]
-    Dph(#[from] DphError),
+    Dph(DphError),
+    /// The skin's positions ran away (a numerical blow-up).
+    #[error(
+        "the skin blew up at step {step} (a coordinate reached {max_coordinate:.3e} m): lower dt, stiffen or thicken the tissue (`body.material`, `body.repair`), or loosen the garment"
+    )]
+    SkinBlewUp {
+        /// The skin step (1-based).
+        step: u64,
+        /// Largest coordinate magnitude, m.
+        max_coordinate: f64,
+    },
+    /// A skin surface triangle collapsed during the run.
+    #[error(
+        "the skin folded: surface triangle {triangle} (near {at:.3?} m) collapsed at step {step}; the tissue there is too soft or too thin for the garment's load — raise `body.material` stiffness or `body.repair.min_outer_thickness`, lower the garment's tightness, or lower dt"
+    )]
+    SkinFolded {
+        /// The surface triangle.
+        triangle: u32,
+        /// Its centroid, m.
+        at: [f64; 3],
+        /// The skin step it happened in (1-based).
+        step: u64,
+    },
     /// A worker thread died.
     #[error("the {0} thread stopped unexpectedly")]
     Thread(&'static str),
     /// The garment starts inside the body.
     #[error(
-        "the garment starts inside the body: {vertices} cloth vertices lie up to {deepest_mm:.1} mm below the skin; put it on from a larger size (raise `garment.params.fit_in.initial_scale`) or move it (`garment.placement`)"
+        "the garment starts inside the body: {vertices} cloth vertices lie up to {deepest_mm:.1} mm below the skin (deepest: vertex {deepest_vertex} at {deepest_at:.3?} m); put it on from a larger size (raise `garment.params.fit_in.initial_scale`) or move it (`garment.placement`)"
     )]
     StartsInPenetration {
         /// Cloth vertices below the skin.
         vertices: usize,
         /// Deepest, mm.
         deepest_mm: f64,
+        /// The deepest cloth vertex.
+        deepest_vertex: usize,
+        /// Where it is, m.
+        deepest_at: [f64; 3],
     },
     /// A parameter is out of range.
     #[error("invalid coupling parameter `{field}` = {value}: {expected}")]
@@ -61,6 +87,24 @@ pub enum CouplingError {
         /// What is allowed.
         expected: &'static str,
     },
+}
+
+// Manual conversions (not `#[from]`): the messages above already include the inner error,
+// so it is not also reported as the source (an error chain would print it twice).
+impl From<skin_sim::SkinError> for CouplingError {
+    fn from(e: skin_sim::SkinError) -> Self {
+        Self::Skin(e)
+    }
+}
+impl From<cloth_sim::ClothError> for CouplingError {
+    fn from(e: cloth_sim::ClothError) -> Self {
+        Self::Cloth(e)
+    }
+}
+impl From<DphError> for CouplingError {
+    fn from(e: DphError) -> Self {
+        Self::Dph(e)
+    }
 }
 
 /// Per-step figures of a coupled step.
@@ -203,16 +247,18 @@ impl CoupledStepper {
         }
         let mut hits = Vec::new();
         dph.query_batch(&cloth.x, &mut hits);
-        let inside: Vec<f64> = hits
+        let inside: Vec<(usize, f64)> = hits
             .iter()
-            .flatten()
-            .filter(|h| h.signed_distance < 0.0)
-            .map(|h| -h.signed_distance)
+            .enumerate()
+            .filter_map(|(i, h)| h.map(|h| (i, -h.signed_distance)))
+            .filter(|(_, d)| *d > 0.0)
             .collect();
-        if !inside.is_empty() {
+        if let Some(&(deepest_vertex, depth)) = inside.iter().max_by(|a, b| a.1.total_cmp(&b.1)) {
             return Err(CouplingError::StartsInPenetration {
                 vertices: inside.len(),
-                deepest_mm: 1e3 * inside.iter().copied().fold(0.0, f64::max),
+                deepest_mm: 1e3 * depth,
+                deepest_vertex,
+                deepest_at: cloth.x[deepest_vertex].to_array(),
             });
         }
         let (skin_tx, skin_cmd_rx) = unbounded::<SkinCmd>();
@@ -417,6 +463,7 @@ fn skin_worker(
     tx: Sender<SkinReply>,
 ) {
     let mut dph = Some(dph);
+    let mut steps_done: u64 = 0;
     let mut surf_x: Vec<DVec3> = ids.iter().map(|&i| body.x[i as usize]).collect();
     let inv_mass: Vec<f64> = ids
         .iter()
@@ -453,10 +500,34 @@ fn skin_worker(
                 };
                 if !rigid {
                     if let Err(e) = d.refit(&surf_x) {
-                        let _ = tx.send(SkinReply::Failed(e.into()));
+                        let e = match e {
+                            DphError::DegenerateTriangle { triangle } => {
+                                let t = body.skin_triangles()[triangle];
+                                let c = t.iter().map(|&i| surf_x[i as usize]).sum::<DVec3>() / 3.0;
+                                let far = surf_x
+                                    .iter()
+                                    .map(|p| p.abs().max_element())
+                                    .fold(0.0, f64::max);
+                                if !(far < 1e3) {
+                                    let _ = tx.send(SkinReply::Failed(CouplingError::SkinBlewUp {
+                                        step: steps_done + 1,
+                                        max_coordinate: far,
+                                    }));
+                                    return;
+                                }
+                                CouplingError::SkinFolded {
+                                    triangle: triangle as u32,
+                                    at: c.to_array(),
+                                    step: steps_done + 1,
+                                }
+                            }
+                            e => e.into(),
+                        };
+                        let _ = tx.send(SkinReply::Failed(e));
                         return;
                     }
                 }
+                steps_done += 1;
                 let v: Vec<DVec3> = ids
                     .iter()
                     .map(|&i| {
