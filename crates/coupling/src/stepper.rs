@@ -508,7 +508,7 @@ fn skin_worker(
                                     .iter()
                                     .map(|p| p.abs().max_element())
                                     .fold(0.0, f64::max);
-                                if !(far < 1e3) {
+                                if far.is_nan() || far >= 1e3 {
                                     let _ = tx.send(SkinReply::Failed(CouplingError::SkinBlewUp {
                                         step: steps_done + 1,
                                         max_coordinate: far,
