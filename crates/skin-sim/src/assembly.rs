@@ -8,7 +8,10 @@
 //!    `K_ab = s·∇V_a ∇V_bᵀ` and `D_ab = ζ·K_ab` are rebuilt on the fly instead of stored).
 //! 2. **Gather** ([`Assembly::gather`]): each matrix slot sums its contributions in a fixed,
 //!    precomputed order (a CSR list per slot built once in [`Assembly::new`]); each row then
-//!    sums its forces (another CSR list per row) and its `h²·K_ij·v_j` terms.
+//!    sums its forces (another CSR list per row) and its `h²·K_ij·v_j` terms. Only one slot of
+//!    each pair `(i, j)`, `(j, i)` of free rows is summed: every contribution to `(j, i)` is the
+//!    exact transpose of one to `(i, j)`, so the other is its transpose, bit for bit. Rows of
+//!    constrained vertices (prescribed `Δv`, read by no solver) get only their mass block.
 //!
 //! Every sum runs in the same order whatever the number of threads, so a step is bit-identical
 //! with 1 or N rayon threads. Nothing is allocated after [`Assembly::new`].
@@ -50,12 +53,26 @@ struct EdgeOut {
     d: DMat3,
 }
 
+/// What the matrix gather needs of a tet (kept apart from its forces, which only the
+/// right-hand side reads, so the slot pass streams less memory).
 #[derive(Clone, Copy, Debug, Default)]
-struct TetOut {
-    f: [DVec3; 4],
+struct TetJac {
     g: [DVec3; 4],
     /// Gauss–Newton scale `−k/V₀²` (0 for an inactive tet).
     s: f64,
+}
+
+/// How the gather fills a matrix slot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum SlotKind {
+    /// Summed from its element contributions.
+    Primary,
+    /// Block `(i, j)` of two free rows with `i > j`: the transpose of primary slot `(j, i)`
+    /// (every contribution is symmetric in that sense, so this is exact, bit for bit).
+    Mirror(u32),
+    /// A constrained row: its `Δv` is prescribed and no solver reads the row, so only the
+    /// mass term is written (diagonal) and the rest is zero.
+    Constrained,
 }
 
 /// Per-step inputs of [`Assembly::gather`] that are not element data.
@@ -78,16 +95,29 @@ pub(crate) struct Assembly {
     edges: Vec<EdgeSpring>,
     tets: Vec<TetSpring>,
     edge_out: Vec<EdgeOut>,
-    tet_out: Vec<TetOut>,
+    tet_jac: Vec<TetJac>,
+    tet_f: Vec<[DVec3; 4]>,
     /// Row (local vertex) of each matrix slot.
     slot_row: Vec<u32>,
-    /// Contributions of each slot: `2e + off` for edge `e` (off = 1: the `−K` off-diagonal
-    /// block), `2E + 16t + 4a + b` for block `(a, b)` of tet `t`.
-    slot_ptr: Vec<u32>,
-    slot_src: Vec<u32>,
+    slot_kind: Vec<SlotKind>,
+    /// Edge contributions of each primary slot: `2e + off` for edge `e` (off = 1: the `−K`
+    /// off-diagonal block).
+    edge_ptr: Vec<u32>,
+    edge_src: Vec<u32>,
+    /// Tet contributions of each primary slot: `16t + 4a + b` for block `(a, b)` of tet `t`.
+    tet_ptr: Vec<u32>,
+    tet_src: Vec<u32>,
     /// Force contributions of each row: `2e + second` (second: the `−f` end) or `2E + 4t + a`.
     row_ptr: Vec<u32>,
     row_src: Vec<u32>,
+    /// Whether a row is constrained (its right-hand side is not needed).
+    row_constrained: Vec<bool>,
+    /// Matrix block of each primary slot (copied or transposed into the system's matrix).
+    upper: Vec<DMat3>,
+    /// `K_ij·v_j` of each primary slot.
+    kv_primary: Vec<DVec3>,
+    /// `K_ijᵀ·v_i` of each primary slot with a mirror (the mirror's `K_ji·v_i`).
+    kv_mirror: Vec<DVec3>,
     /// `K_ij·v_j` of each slot (summed into the right-hand side per row).
     kv: Vec<DVec3>,
 }
@@ -107,30 +137,57 @@ fn bucket(n: usize, mut pairs: Vec<(u32, u32)>) -> (Vec<u32>, Vec<u32>) {
 
 impl Assembly {
     /// Builds the gather lists. `local[g]` is the local index of global vertex `g`
-    /// (`u32::MAX` if it is not a DOF).
+    /// (`u32::MAX` if it is not a DOF); `constrained[l]` marks local rows whose `Δv` is
+    /// prescribed.
     pub(crate) fn new(
         pattern: &BlockPattern,
         local: &[u32],
+        constrained: &[bool],
         edges: Vec<EdgeSpring>,
         tets: Vec<TetSpring>,
     ) -> Self {
         let none = u32::MAX;
         let ne = edges.len() as u32;
+        let nnz = pattern.nnz();
+        let mut slot_row = vec![0u32; nnz];
+        for i in 0..pattern.n() {
+            let (a, b) = pattern.row_range(i);
+            slot_row[a..b].fill(i as u32);
+        }
+        let slot_kind: Vec<SlotKind> = (0..nnz)
+            .map(|s| {
+                let (r, c) = (slot_row[s], pattern.col(s));
+                if constrained[r as usize] {
+                    SlotKind::Constrained
+                } else if constrained[c as usize] || r <= c {
+                    SlotKind::Primary
+                } else {
+                    match pattern.slot(c, r) {
+                        Some(m) => SlotKind::Mirror(m as u32),
+                        None => SlotKind::Primary,
+                    }
+                }
+            })
+            .collect();
         let slot = |a: u32, b: u32| -> Option<u32> {
             let (la, lb) = (local[a as usize], local[b as usize]);
             if la == none || lb == none {
                 return None;
             }
-            pattern.slot(la, lb).map(|s| s as u32)
+            pattern
+                .slot(la, lb)
+                .filter(|&s| slot_kind[s] == SlotKind::Primary)
+                .map(|s| s as u32)
         };
-        let mut slot_pairs = Vec::with_capacity(edges.len() * 4 + tets.len() * 16);
+        let mut edge_pairs = Vec::with_capacity(edges.len() * 4);
+        let mut tet_pairs = Vec::with_capacity(tets.len() * 16);
         let mut row_pairs = Vec::with_capacity(edges.len() * 2 + tets.len() * 4);
         for (e, ed) in edges.iter().enumerate() {
             let e = e as u32;
             let [i, j] = ed.v;
             for (a, b, off) in [(i, i, 0), (j, j, 0), (i, j, 1), (j, i, 1)] {
                 if let Some(s) = slot(a, b) {
-                    slot_pairs.push((s, 2 * e + off));
+                    edge_pairs.push((s, 2 * e + off));
                 }
             }
             for (end, g) in [(0, i), (1, j)] {
@@ -140,11 +197,11 @@ impl Assembly {
             }
         }
         for (t, tet) in tets.iter().enumerate() {
-            let base = 2 * ne + 16 * t as u32;
+            let base = 16 * t as u32;
             for a in 0..4 {
                 for b in 0..4 {
                     if let Some(s) = slot(tet.v[a], tet.v[b]) {
-                        slot_pairs.push((s, base + 4 * a as u32 + b as u32));
+                        tet_pairs.push((s, base + 4 * a as u32 + b as u32));
                     }
                 }
                 let la = local[tet.v[a] as usize];
@@ -153,24 +210,28 @@ impl Assembly {
                 }
             }
         }
-        let (slot_ptr, slot_src) = bucket(pattern.nnz(), slot_pairs);
+        let (edge_ptr, edge_src) = bucket(nnz, edge_pairs);
+        let (tet_ptr, tet_src) = bucket(nnz, tet_pairs);
         let (row_ptr, row_src) = bucket(pattern.n(), row_pairs);
-        let mut slot_row = vec![0u32; pattern.nnz()];
-        for i in 0..pattern.n() {
-            let (a, b) = pattern.row_range(i);
-            slot_row[a..b].fill(i as u32);
-        }
         Self {
             edge_out: vec![EdgeOut::default(); edges.len()],
-            tet_out: vec![TetOut::default(); tets.len()],
+            tet_jac: vec![TetJac::default(); tets.len()],
+            tet_f: vec![[DVec3::ZERO; 4]; tets.len()],
             edges,
             tets,
             slot_row,
-            slot_ptr,
-            slot_src,
+            slot_kind,
+            edge_ptr,
+            edge_src,
+            tet_ptr,
+            tet_src,
             row_ptr,
             row_src,
-            kv: vec![DVec3::ZERO; pattern.nnz()],
+            row_constrained: constrained.to_vec(),
+            upper: vec![DMat3::ZERO; nnz],
+            kv_primary: vec![DVec3::ZERO; nnz],
+            kv_mirror: vec![DVec3::ZERO; nnz],
+            kv: vec![DVec3::ZERO; nnz],
         }
     }
 
@@ -189,16 +250,17 @@ impl Assembly {
             o.k = edge_hessian_spd(x[i], x[j], ed.rest, ed.k);
             o.d = edge_damping_jacobian(x[i], x[j], kd);
         };
-        let tet = |t: &TetSpring, o: &mut TetOut| {
+        let tet = |t: &TetSpring, (jac, f): (&mut TetJac, &mut [DVec3; 4])| {
             if t.k == 0.0 {
-                *o = TetOut::default();
+                *jac = TetJac::default();
+                *f = [DVec3::ZERO; 4];
                 return;
             }
             let p = t.v.map(|i| x[i as usize]);
             let vel = t.v.map(|i| v[i as usize]);
-            o.f = tet_volume_force(&p, &vel, t.rest, t.k, volume_damping * t.k);
-            o.g = tet_volume_gradient(&p);
-            o.s = -t.k / (t.rest * t.rest);
+            *f = tet_volume_force(&p, &vel, t.rest, t.k, volume_damping * t.k);
+            jac.g = tet_volume_gradient(&p);
+            jac.s = -t.k / (t.rest * t.rest);
         };
         if self.edges.len() >= PAR_MIN {
             self.edges
@@ -208,7 +270,7 @@ impl Assembly {
                 .for_each(|(e, o)| edge(e, o));
             self.tets
                 .par_iter()
-                .zip(self.tet_out.par_iter_mut())
+                .zip(self.tet_jac.par_iter_mut().zip(self.tet_f.par_iter_mut()))
                 .with_min_len(MIN_LEN)
                 .for_each(|(t, o)| tet(t, o));
         } else {
@@ -218,52 +280,92 @@ impl Assembly {
                 .for_each(|(e, o)| edge(e, o));
             self.tets
                 .iter()
-                .zip(self.tet_out.iter_mut())
+                .zip(self.tet_jac.iter_mut().zip(self.tet_f.iter_mut()))
                 .for_each(|(t, o)| tet(t, o));
         }
     }
 
-    /// Pass 2: `A = M − h·D − h²·K` and `b = h·(f + h·K·v)` into `sys` (which it overwrites).
+    /// Pass 2: `A = M − h·D − h²·K` and `b = h·(f + h·K·v)` into `sys` (which it overwrites;
+    /// constrained rows get only their mass block and a zero right-hand side).
     pub(crate) fn gather(&mut self, sys: &mut ImplicitSystem, h: f64, inp: &RowInputs<'_>) {
-        let ne2 = 2 * self.edges.len() as u32;
-        let (eo, to) = (&self.edge_out, &self.tet_out);
-        let (sp, ss, sr) = (&self.slot_ptr, &self.slot_src, &self.slot_row);
+        let (eo, tj, tf) = (&self.edge_out, &self.tet_jac, &self.tet_f);
+        let (ep, es, tp, ts) = (&self.edge_ptr, &self.edge_src, &self.tet_ptr, &self.tet_src);
+        let (sr, kinds) = (&self.slot_row, &self.slot_kind);
         let pattern = sys.pattern().clone();
         let cols = pattern.cols();
         let h2 = h * h;
         let zv = inp.volume_damping;
-        let slot_fn = |s: usize, block: &mut DMat3, kv: &mut DVec3| {
+        let mass_block = |row: usize| {
+            let m = inp.mass[row];
+            DMat3::from_diagonal(DVec3::splat(m + h * inp.global_damping * m))
+        };
+        // primary slots: sum the contributions (edges, then tets, in code order)
+        let primary = |s: usize, (block, (kv, kvm)): (&mut DMat3, (&mut DVec3, &mut DVec3))| {
+            if kinds[s] != SlotKind::Primary {
+                return;
+            }
             let mut k = DMat3::ZERO;
             let mut d = DMat3::ZERO;
             let mut kt = DMat3::ZERO;
-            for &code in &ss[sp[s] as usize..sp[s + 1] as usize] {
-                if code < ne2 {
-                    let o = &eo[(code >> 1) as usize];
-                    if code & 1 == 0 {
-                        k += o.k;
-                        d += o.d;
-                    } else {
-                        k -= o.k;
-                        d -= o.d;
-                    }
+            for &code in &es[ep[s] as usize..ep[s + 1] as usize] {
+                let o = &eo[(code >> 1) as usize];
+                if code & 1 == 0 {
+                    k += o.k;
+                    d += o.d;
                 } else {
-                    let c = code - ne2;
-                    let o = &to[(c >> 4) as usize];
-                    kt += o.s * outer(o.g[((c >> 2) & 3) as usize], o.g[(c & 3) as usize]);
+                    k -= o.k;
+                    d -= o.d;
                 }
+            }
+            for &c in &ts[tp[s] as usize..tp[s + 1] as usize] {
+                let o = &tj[(c >> 4) as usize];
+                kt += o.s * outer(o.g[((c >> 2) & 3) as usize], o.g[(c & 3) as usize]);
             }
             let k = k + kt;
             let d = d + zv * kt;
             let row = sr[s] as usize;
             let col = cols[s] as usize;
-            let gj = inp.dofs[col] as usize;
             let mut a = -h2 * k - h * d;
             if row == col {
-                let m = inp.mass[row];
-                a += DMat3::from_diagonal(DVec3::splat(m + h * inp.global_damping * m));
+                a += mass_block(row);
             }
             *block = a;
-            *kv = k * inp.v[gj];
+            *kv = k * inp.v[inp.dofs[col] as usize];
+            *kvm = k.transpose() * inp.v[inp.dofs[row] as usize];
+        };
+        let (up, kvp, kvm) = (&mut self.upper, &mut self.kv_primary, &mut self.kv_mirror);
+        if up.len() >= PAR_MIN {
+            up.par_iter_mut()
+                .zip(kvp.par_iter_mut().zip(kvm.par_iter_mut()))
+                .enumerate()
+                .with_min_len(MIN_LEN)
+                .for_each(|(s, o)| primary(s, o));
+        } else {
+            up.iter_mut()
+                .zip(kvp.iter_mut().zip(kvm.iter_mut()))
+                .enumerate()
+                .for_each(|(s, o)| primary(s, o));
+        }
+        // every slot: copy, transpose or (constrained row) mass only
+        let (up, kvp, kvm) = (&self.upper, &self.kv_primary, &self.kv_mirror);
+        let fill = |s: usize, (block, kv): (&mut DMat3, &mut DVec3)| match kinds[s] {
+            SlotKind::Primary => {
+                *block = up[s];
+                *kv = kvp[s];
+            }
+            SlotKind::Mirror(m) => {
+                *block = up[m as usize].transpose();
+                *kv = kvm[m as usize];
+            }
+            SlotKind::Constrained => {
+                let row = sr[s] as usize;
+                *block = if cols[s] as usize == row {
+                    mass_block(row)
+                } else {
+                    DMat3::ZERO
+                };
+                *kv = DVec3::ZERO;
+            }
         };
         if self.kv.len() >= PAR_MIN {
             sys.matrix
@@ -272,20 +374,27 @@ impl Assembly {
                 .zip(self.kv.par_iter_mut())
                 .enumerate()
                 .with_min_len(MIN_LEN)
-                .for_each(|(s, (b, kv))| slot_fn(s, b, kv));
+                .for_each(|(s, o)| fill(s, o));
         } else {
-            for (s, (b, kv)) in sys
-                .matrix
+            sys.matrix
                 .blocks
                 .iter_mut()
                 .zip(self.kv.iter_mut())
                 .enumerate()
-            {
-                slot_fn(s, b, kv);
-            }
+                .for_each(|(s, o)| fill(s, o));
         }
-        let (rp, rs, kvs) = (&self.row_ptr, &self.row_src, &self.kv);
+        let ne2 = 2 * self.edges.len() as u32;
+        let (rp, rs, kvs, rc) = (
+            &self.row_ptr,
+            &self.row_src,
+            &self.kv,
+            &self.row_constrained,
+        );
         let row_fn = |l: usize, r: &mut DVec3| {
+            if rc[l] {
+                *r = DVec3::ZERO;
+                return;
+            }
             let g = inp.dofs[l] as usize;
             let m = inp.mass[l];
             let mut f =
@@ -300,7 +409,7 @@ impl Assembly {
                     }
                 } else {
                     let c = code - ne2;
-                    f += to[(c >> 2) as usize].f[(c & 3) as usize];
+                    f += tf[(c >> 2) as usize][(c & 3) as usize];
                 }
             }
             let (a, b) = pattern.row_range(l);

@@ -206,7 +206,7 @@ impl SkinBody {
                 k: tet_k[mesh.tet_layer[t] as usize] * tet_rest[t],
             })
             .collect();
-        let assembly = Assembly::new(&pattern, &local, edges, tets);
+        let assembly = Assembly::new(&pattern, &local, &constrained, edges, tets);
         // boundary faces of the active tet mesh, outward
         let mut faces: Vec<([u32; 3], [u32; 3])> = Vec::with_capacity(mesh.tets.len() * 4);
         for t in &mesh.tets {
