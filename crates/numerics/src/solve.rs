@@ -81,6 +81,45 @@ pub struct CgWorkspace {
     s: Vec<DVec3>,
     pinv: Vec<DMat3>,
     partial: Vec<f64>,
+    free: FreeSlots,
+}
+
+/// For each free row, its slots whose column is free too (the search direction is zero on
+/// constrained rows, so the other blocks multiply zeros); rebuilt when the pattern or the
+/// constraint mask changes.
+#[derive(Clone, Debug, Default)]
+struct FreeSlots {
+    pattern: Option<Arc<BlockPattern>>,
+    constrained: Vec<bool>,
+    ptr: Vec<u32>,
+    slots: Vec<u32>,
+}
+
+impl FreeSlots {
+    fn update(&mut self, p: &Arc<BlockPattern>, constrained: &[bool]) {
+        let same = self.pattern.as_ref().is_some_and(|q| Arc::ptr_eq(q, p))
+            && self.constrained == constrained;
+        if same {
+            return;
+        }
+        self.pattern = Some(p.clone());
+        self.constrained.clear();
+        self.constrained.extend_from_slice(constrained);
+        self.ptr.clear();
+        self.slots.clear();
+        self.ptr.push(0);
+        for i in 0..p.n() {
+            if !constrained[i] {
+                let (a, b) = p.row_range(i);
+                self.slots.extend(
+                    (a..b)
+                        .filter(|&k| !constrained[p.col(k) as usize])
+                        .map(|k| k as u32),
+                );
+            }
+            self.ptr.push(self.slots.len() as u32);
+        }
+    }
 }
 
 /// Rows per parallel chunk of the vector kernels; the chunking is fixed, so every reduction is
@@ -105,6 +144,26 @@ fn chunked_sum(n: usize, partial: &mut Vec<f64>, f: impl Fn(usize, usize) -> f64
     partial.iter().sum()
 }
 
+/// Runs `f(first_row, rows)` over fixed chunks of `y` (in parallel when large) and returns the
+/// sum of the chunk results in chunk order (deterministic, like [`chunked_sum`]).
+fn chunked_rows(
+    y: &mut [DVec3],
+    partial: &mut [f64],
+    f: impl Fn(usize, &mut [DVec3]) -> f64 + Sync,
+) -> f64 {
+    if y.len() >= PAR_MIN {
+        y.par_chunks_mut(CHUNK)
+            .zip(partial.par_iter_mut())
+            .enumerate()
+            .for_each(|(c, (ys, p))| *p = f(c * CHUNK, ys));
+    } else {
+        for (c, (ys, p)) in y.chunks_mut(CHUNK).zip(partial.iter_mut()).enumerate() {
+            *p = f(c * CHUNK, ys);
+        }
+    }
+    partial[..y.len().div_ceil(CHUNK)].iter().sum()
+}
+
 /// Runs `f(row, &mut y[row])` for every row, in fixed parallel chunks when large.
 fn for_rows(y: &mut [DVec3], f: impl Fn(usize, &mut DVec3) + Sync) {
     if y.len() >= PAR_MIN {
@@ -118,24 +177,6 @@ fn for_rows(y: &mut [DVec3], f: impl Fn(usize, &mut DVec3) + Sync) {
             f(i, yi);
         }
     }
-}
-
-/// `y_i = (A·x)_i` on free rows, `0` on constrained rows.
-fn masked_mul(a: &BlockMatrix, constrained: &[bool], x: &[DVec3], y: &mut [DVec3]) {
-    let p = &*a.pattern;
-    let (cols, blocks) = (p.cols(), &a.blocks[..]);
-    for_rows(y, |i, yi| {
-        *yi = if constrained[i] {
-            DVec3::ZERO
-        } else {
-            let (s, e) = p.row_range(i);
-            let mut acc = DVec3::ZERO;
-            for k in s..e {
-                acc += blocks[k] * x[cols[k] as usize];
-            }
-            acc
-        };
-    });
 }
 
 /// Inverse of a 3×3 block, or of its first diagonal entry if it is singular.
@@ -173,7 +214,9 @@ fn jacobi_apply(constrained: &[bool], pinv: &[DMat3], r: &[DVec3], z: &mut [DVec
 /// On entry `dv` holds the prescribed values on constrained rows (and a warm start elsewhere);
 /// on exit it holds the solution. `constrained[i]` marks rows whose `dv` is prescribed. The
 /// iteration stops when `‖r‖²_{P⁻¹} ≤ tol²·‖Sb‖²_{P⁻¹}` (`S` the filter). Reductions use a
-/// fixed chunking, so the result is bit-identical whatever the rayon thread count.
+/// fixed chunking, so the result is bit-identical whatever the rayon thread count. Each
+/// iteration runs three row passes (product and `cᵀq`; updates, preconditioner and `rᵀs`;
+/// the new direction), each over the same fixed chunks.
 pub fn solve_pcg(
     a: &BlockMatrix,
     b: &[DVec3],
@@ -193,6 +236,8 @@ pub fn solve_pcg(
         v.resize(n, DVec3::ZERO);
     }
     ws.pinv.resize(n, DMat3::ZERO);
+    ws.partial.resize(n.div_ceil(CHUNK), 0.0);
+    ws.free.update(&a.pattern, constrained);
     jacobi_setup(a, &mut ws.pinv);
     // δ0 = (Sb)ᵀ P⁻¹ (Sb)
     jacobi_apply(constrained, &ws.pinv, b, &mut ws.s);
@@ -228,13 +273,32 @@ pub fn solve_pcg(
         })
     };
     let eps2 = settings.tolerance * settings.tolerance;
+    let (cols, blocks) = (a.pattern.cols(), &a.blocks[..]);
+    let (fptr, fslots) = (&ws.free.ptr, &ws.free.slots);
+    let pinv = &ws.pinv;
     let mut it = 0;
     while delta > eps2 * delta0 && it < settings.max_iterations {
-        masked_mul(a, constrained, &ws.c, &mut ws.q);
+        // q = S·A·c and cᵀq
         let cq = {
-            let (c, q) = (&ws.c, &ws.q);
-            chunked_sum(n, &mut ws.partial, |lo, hi| {
-                (lo..hi).map(|i| c[i].dot(q[i])).sum()
+            let c = &ws.c;
+            chunked_rows(&mut ws.q, &mut ws.partial, |lo, qs| {
+                for (o, qi) in qs.iter_mut().enumerate() {
+                    let i = lo + o;
+                    *qi = if constrained[i] {
+                        DVec3::ZERO
+                    } else {
+                        let mut acc = DVec3::ZERO;
+                        for &k in &fslots[fptr[i] as usize..fptr[i + 1] as usize] {
+                            let k = k as usize;
+                            acc += blocks[k] * c[cols[k] as usize];
+                        }
+                        acc
+                    };
+                }
+                qs.iter()
+                    .enumerate()
+                    .map(|(o, qi)| c[lo + o].dot(*qi))
+                    .sum()
             })
         };
         if cq <= 0.0 || !cq.is_finite() {
@@ -244,18 +308,45 @@ pub fn solve_pcg(
             break;
         }
         let alpha = delta / cq;
-        {
-            let (c, q) = (&ws.c, &ws.q);
-            for_rows(dv, |i, x| *x += alpha * c[i]);
-            for_rows(&mut ws.r, |i, r| *r -= alpha * q[i]);
-        }
-        jacobi_apply(constrained, &ws.pinv, &ws.r, &mut ws.s);
+        // dv += α c, r −= α q, s = P⁻¹ r and rᵀs
         let old = delta;
         delta = {
-            let (r, s) = (&ws.r, &ws.s);
-            chunked_sum(n, &mut ws.partial, |lo, hi| {
-                (lo..hi).map(|i| r[i].dot(s[i])).sum()
-            })
+            let (c, q) = (&ws.c, &ws.q);
+            let (r, s) = (&mut ws.r, &mut ws.s);
+            let pass = |lo: usize, dvs: &mut [DVec3], rs: &mut [DVec3], ss: &mut [DVec3]| {
+                for (o, x) in dvs.iter_mut().enumerate() {
+                    *x += alpha * c[lo + o];
+                }
+                for (o, ri) in rs.iter_mut().enumerate() {
+                    *ri -= alpha * q[lo + o];
+                }
+                for (o, si) in ss.iter_mut().enumerate() {
+                    let i = lo + o;
+                    *si = if constrained[i] {
+                        DVec3::ZERO
+                    } else {
+                        pinv[i] * rs[o]
+                    };
+                }
+                rs.iter().zip(ss.iter()).map(|(ri, si)| ri.dot(*si)).sum()
+            };
+            if n >= PAR_MIN {
+                dv.par_chunks_mut(CHUNK)
+                    .zip(r.par_chunks_mut(CHUNK).zip(s.par_chunks_mut(CHUNK)))
+                    .zip(ws.partial.par_iter_mut())
+                    .enumerate()
+                    .for_each(|(ch, ((d, (r, s)), p))| *p = pass(ch * CHUNK, d, r, s));
+            } else {
+                for (ch, ((d, (r, s)), p)) in dv
+                    .chunks_mut(CHUNK)
+                    .zip(r.chunks_mut(CHUNK).zip(s.chunks_mut(CHUNK)))
+                    .zip(ws.partial.iter_mut())
+                    .enumerate()
+                {
+                    *p = pass(ch * CHUNK, d, r, s);
+                }
+            }
+            ws.partial.iter().sum()
         };
         let beta = delta / old;
         {
