@@ -16,10 +16,7 @@
 //! Every sum runs in the same order whatever the number of threads, so a step is bit-identical
 //! with 1 or N rayon threads. Nothing is allocated after [`Assembly::new`].
 
-use crate::forces::{
-    edge_damping_jacobian, edge_force, edge_hessian_spd, outer, tet_volume_force,
-    tet_volume_gradient,
-};
+use crate::forces::{edge_kernel, outer, tet_volume_force_gradient};
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 use snug_numerics::implicit::ImplicitSystem;
@@ -246,9 +243,7 @@ impl Assembly {
         let edge = |ed: &EdgeSpring, o: &mut EdgeOut| {
             let (i, j) = (ed.v[0] as usize, ed.v[1] as usize);
             let kd = edge_damping * ed.k;
-            o.f = edge_force(x[i], x[j], v[i], v[j], ed.rest, ed.k, kd);
-            o.k = edge_hessian_spd(x[i], x[j], ed.rest, ed.k);
-            o.d = edge_damping_jacobian(x[i], x[j], kd);
+            (o.f, o.k, o.d) = edge_kernel(x[i], x[j], v[i], v[j], ed.rest, ed.k, kd);
         };
         let tet = |t: &TetSpring, (jac, f): (&mut TetJac, &mut [DVec3; 4])| {
             if t.k == 0.0 {
@@ -258,8 +253,7 @@ impl Assembly {
             }
             let p = t.v.map(|i| x[i as usize]);
             let vel = t.v.map(|i| v[i as usize]);
-            *f = tet_volume_force(&p, &vel, t.rest, t.k, volume_damping * t.k);
-            jac.g = tet_volume_gradient(&p);
+            (*f, jac.g) = tet_volume_force_gradient(&p, &vel, t.rest, t.k, volume_damping * t.k);
             jac.s = -t.k / (t.rest * t.rest);
         };
         if self.edges.len() >= PAR_MIN {

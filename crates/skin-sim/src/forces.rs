@@ -86,6 +86,44 @@ pub fn edge_damping_jacobian(xi: DVec3, xj: DVec3, kd: f64) -> DMat3 {
     -kd * outer(n, n)
 }
 
+/// [`edge_force`], [`edge_hessian_spd`] and [`edge_damping_jacobian`] of one edge in one go
+/// (the length is computed once); the same values, bit for bit.
+#[inline]
+#[must_use]
+pub fn edge_kernel(
+    xi: DVec3,
+    xj: DVec3,
+    vi: DVec3,
+    vj: DVec3,
+    rest: f64,
+    k: f64,
+    kd: f64,
+) -> (DVec3, DMat3, DMat3) {
+    let d = xi - xj;
+    let len = d.length();
+    let (f, kk) = if len <= f64::MIN_POSITIVE {
+        (DVec3::ZERO, DMat3::ZERO)
+    } else {
+        let n = d / len;
+        let c = len - rest;
+        let cdot = n.dot(vi - vj);
+        let nn = outer(n, n);
+        let cc = c.max(0.0);
+        (
+            -(k * c + kd * cdot) * n,
+            -k * (nn + (cc / len) * (DMat3::IDENTITY - nn)),
+        )
+    };
+    // as `normalize_or_zero`
+    let rcp = len.recip();
+    let m = if rcp.is_finite() && rcp > 0.0 {
+        d * rcp
+    } else {
+        DVec3::ZERO
+    };
+    (f, kk, -kd * outer(m, m))
+}
+
 /// Signed volume of a tet (eq. 3 without the absolute value): positive when
 /// `(x1 − x0)·((x2 − x0) × (x3 − x0)) > 0`.
 #[inline]
@@ -145,6 +183,24 @@ pub fn tet_volume_force(
     let cdot: f64 = (0..4).map(|i| g[i].dot(v[i])).sum::<f64>() / rest_volume;
     let s = -(k * c + kd * cdot) / rest_volume;
     g.map(|gi| s * gi)
+}
+
+/// [`tet_volume_force`] and [`tet_volume_gradient`] in one go (the gradient is computed
+/// once); the same values, bit for bit.
+#[inline]
+#[must_use]
+pub fn tet_volume_force_gradient(
+    x: &[DVec3; 4],
+    v: &[DVec3; 4],
+    rest_volume: f64,
+    k: f64,
+    kd: f64,
+) -> ([DVec3; 4], [DVec3; 4]) {
+    let g = tet_volume_gradient(x);
+    let c = (tet_volume(x) - rest_volume) / rest_volume;
+    let cdot: f64 = (0..4).map(|i| g[i].dot(v[i])).sum::<f64>() / rest_volume;
+    let s = -(k * c + kd * cdot) / rest_volume;
+    (g.map(|gi| s * gi), g)
 }
 
 /// Exact `∂f_a/∂x_b` of the elastic part of [`tet_volume_force`].
@@ -270,6 +326,35 @@ mod tests {
             let (vi, vj) = (r.v(), r.v());
             let dfd = fd(|p| edge_force(xi, xj, p, vj, rest, k, kd), vi, 1e-6);
             assert!(rel(edge_damping_jacobian(xi, xj, kd), dfd) < 1e-6);
+        }
+    }
+
+    #[test]
+    fn fused_kernels_match_the_separate_ones_bit_for_bit() {
+        let bits = |m: DMat3| m.to_cols_array().map(f64::to_bits);
+        let vbits = |v: DVec3| v.to_array().map(f64::to_bits);
+        let mut r = Rng(21);
+        for trial in 0..200 {
+            let xi = r.v();
+            let xj = if trial == 0 { xi } else { xi + r.v() * 0.3 };
+            let (vi, vj) = (r.v(), r.v());
+            let rest = 0.2 + r.f().abs();
+            let (k, kd) = (4.0 + r.f(), 0.03);
+            let (f, kk, d) = edge_kernel(xi, xj, vi, vj, rest, k, kd);
+            assert_eq!(vbits(f), vbits(edge_force(xi, xj, vi, vj, rest, k, kd)));
+            assert_eq!(bits(kk), bits(edge_hessian_spd(xi, xj, rest, k)));
+            assert_eq!(bits(d), bits(edge_damping_jacobian(xi, xj, kd)));
+            let x = rand_tet(&mut r, 1.0);
+            let v = [r.v(), r.v(), r.v(), r.v()];
+            let (tf, tg) = tet_volume_force_gradient(&x, &v, 0.15, k, kd);
+            let (ef, eg) = (
+                tet_volume_force(&x, &v, 0.15, k, kd),
+                tet_volume_gradient(&x),
+            );
+            for a in 0..4 {
+                assert_eq!(vbits(tf[a]), vbits(ef[a]));
+                assert_eq!(vbits(tg[a]), vbits(eg[a]));
+            }
         }
     }
 
