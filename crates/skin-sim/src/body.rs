@@ -2,7 +2,7 @@
 //! constraint, and what coupling needs (skin surface, velocity changes, external forces).
 
 use crate::assembly::{Assembly, EdgeSpring, RowInputs, TetSpring};
-use crate::constraint::{ProjectionStats, project_volumes};
+use crate::constraint::{ProjectionStats, ProjectionWorkspace, project_volumes_with};
 use crate::error::SkinError;
 use crate::forces::tet_volume;
 use crate::layers::{TissueMesh, orient_positive};
@@ -88,6 +88,7 @@ pub struct SkinBody {
     /// Δv of the last step (the next CG warm start)
     dv: Vec<DVec3>,
     dx: Vec<DVec3>,
+    projection: ProjectionWorkspace,
     inner_target: Option<Vec<DVec3>>,
     time: f64,
     steps: u64,
@@ -284,6 +285,7 @@ impl SkinBody {
             grad: vec![DVec3::ZERO; n],
             dv: vec![DVec3::ZERO; nd],
             dx: vec![DVec3::ZERO; n],
+            projection: ProjectionWorkspace::default(),
             inner_target: None,
             time: 0.0,
             steps: 0,
@@ -542,7 +544,8 @@ impl SkinBody {
         if !self.material.disable_volume_constraint {
             self.dx.fill(DVec3::ZERO);
             let r = self.material.volume_range;
-            stats.projection = project_volumes(
+            stats.projection = project_volumes_with(
+                &mut self.projection,
                 &mut self.x,
                 &self.inv_mass,
                 &self.mesh.tets,

@@ -12,7 +12,11 @@
 
 use crate::forces::{tet_volume, tet_volume_gradient};
 use glam::DVec3;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+
+/// Below this many tets the entry volumes are computed serially.
+const PAR_MIN: usize = 4096;
 
 /// How λ is found.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -119,13 +123,23 @@ pub fn real_roots(a0: f64, a1: f64, a2: f64, a3: f64) -> Roots {
 /// cannot be moved (all weights zero or a degenerate gradient).
 #[must_use]
 pub fn solve_lambda(x: &[DVec3; 4], w: &[f64; 4], target: f64, mode: LambdaSolve) -> Option<f64> {
-    let g = tet_volume_gradient(x);
+    solve_lambda_at(x, &tet_volume_gradient(x), tet_volume(x), w, target, mode)
+}
+
+/// [`solve_lambda`] given the tet's volume gradient `g` and volume `v` at `x`.
+fn solve_lambda_at(
+    x: &[DVec3; 4],
+    g: &[DVec3; 4],
+    v: f64,
+    w: &[f64; 4],
+    target: f64,
+    mode: LambdaSolve,
+) -> Option<f64> {
     let d: [DVec3; 4] = std::array::from_fn(|i| w[i] * g[i]);
     let denom: f64 = (0..4).map(|i| w[i] * g[i].length_squared()).sum();
     if denom <= 1e-300 || !denom.is_finite() {
         return None;
     }
-    let v = tet_volume(x);
     let lin = (target - v) / denom;
     if mode == LambdaSolve::Linearised {
         return Some(lin);
@@ -166,6 +180,20 @@ pub struct ProjectionStats {
     pub inverted_before: usize,
 }
 
+/// Scratch of [`project_volumes_with`]: when each vertex last moved and each tet was last
+/// checked, so that later sweeps skip tets none of whose vertices moved since they were found
+/// inside their range (they still are: skipping them changes nothing, bit for bit).
+#[derive(Clone, Debug, Default)]
+pub struct ProjectionWorkspace {
+    moved: Vec<u32>,
+    checked: Vec<u32>,
+    /// The tet was outside its range when last checked.
+    outside: Vec<bool>,
+    /// Volume of each tet on entry (computed in parallel; valid while none of its vertices
+    /// has moved).
+    volume: Vec<f64>,
+}
+
 /// Projects every tet into `[(1−c)V₀, (1+e)V₀]`, Gauss–Seidel over the tets, up to
 /// `max_sweeps` sweeps or until no tet violates its range. `inv_mass` is 0 for fixed vertices.
 /// Returns what it did; positions are updated in place and `dx` (if given) accumulates each
@@ -179,35 +207,101 @@ pub fn project_volumes(
     e: f64,
     mode: LambdaSolve,
     max_sweeps: usize,
+    dx: Option<&mut [DVec3]>,
+) -> ProjectionStats {
+    project_volumes_with(
+        &mut ProjectionWorkspace::default(),
+        x,
+        inv_mass,
+        tets,
+        rest_volume,
+        c,
+        e,
+        mode,
+        max_sweeps,
+        dx,
+    )
+}
+
+/// [`project_volumes`] with reusable scratch (no allocation once `ws` has grown).
+pub fn project_volumes_with(
+    ws: &mut ProjectionWorkspace,
+    x: &mut [DVec3],
+    inv_mass: &[f64],
+    tets: &[[u32; 4]],
+    rest_volume: &[f64],
+    c: f64,
+    e: f64,
+    mode: LambdaSolve,
+    max_sweeps: usize,
     mut dx: Option<&mut [DVec3]>,
 ) -> ProjectionStats {
     let mut stats = ProjectionStats::default();
+    ws.moved.clear();
+    ws.moved.resize(x.len(), 0);
+    ws.checked.clear();
+    ws.checked.resize(tets.len(), 0);
+    ws.outside.clear();
+    ws.outside.resize(tets.len(), false);
+    ws.volume.resize(tets.len(), 0.0);
+    {
+        let xr = &*x;
+        let vol = |(tet, v): (&[u32; 4], &mut f64)| *v = tet_volume(&tet.map(|i| xr[i as usize]));
+        if tets.len() >= PAR_MIN {
+            tets.par_iter()
+                .zip(ws.volume.par_iter_mut())
+                .with_min_len(PAR_MIN / 4)
+                .for_each(vol);
+        } else {
+            tets.iter().zip(ws.volume.iter_mut()).for_each(vol);
+        }
+    }
+    let (moved, checked, outside) = (&mut ws.moved, &mut ws.checked, &mut ws.outside);
+    let entry_volume = &ws.volume;
+    // time of the last move: moves are stamped 1, 2, …; a tet checked at time `t` needs a new
+    // check only if one of its vertices has a stamp > `t` (or it was outside its range)
+    let mut clock = 0u32;
+    let dirty = |t: usize, tet: &[u32; 4], moved: &[u32], checked: &[u32], outside: &[bool]| {
+        outside[t] || tet.iter().any(|&i| moved[i as usize] > checked[t])
+    };
     for sweep in 0..max_sweeps.max(1) {
         let mut count = 0;
         for (t, tet) in tets.iter().enumerate() {
-            let p = tet.map(|i| x[i as usize]);
-            let v = tet_volume(&p);
+            if sweep > 0 && !dirty(t, tet, moved, checked, outside) {
+                continue;
+            }
+            checked[t] = clock;
+            let v = if sweep == 0 && tet.iter().all(|&i| moved[i as usize] == 0) {
+                entry_volume[t]
+            } else {
+                tet_volume(&tet.map(|i| x[i as usize]))
+            };
             let (lo, hi) = ((1.0 - c) * rest_volume[t], (1.0 + e) * rest_volume[t]);
             let target = if v < lo * (1.0 - 1e-12) {
                 lo
             } else if v > hi * (1.0 + 1e-12) {
                 hi
             } else {
+                outside[t] = false;
                 continue;
             };
+            outside[t] = true;
             count += 1;
             if sweep == 0 && v <= 0.0 {
                 stats.inverted_before += 1;
             }
+            let p = tet.map(|i| x[i as usize]);
             let w = tet.map(|i| inv_mass[i as usize]);
-            let Some(lambda) = solve_lambda(&p, &w, target, mode) else {
+            let g = tet_volume_gradient(&p);
+            let Some(lambda) = solve_lambda_at(&p, &g, v, &w, target, mode) else {
                 continue;
             };
-            let g = tet_volume_gradient(&p);
+            clock += 1;
             for k in 0..4 {
                 let i = tet[k] as usize;
                 let d = lambda * w[k] * g[k];
                 x[i] += d;
+                moved[i] = clock;
                 if let Some(acc) = dx.as_deref_mut() {
                     acc[i] += d;
                 }
@@ -221,12 +315,16 @@ pub fn project_volumes(
             break;
         }
     }
+    // a tet found inside its range (relative 1e-12) and untouched since is inside at 1e-9
     stats.remaining = tets
         .iter()
         .enumerate()
         .filter(|(t, tet)| {
-            let v = tet_volume(&tet.map(|i| x[i as usize]));
             let (lo, hi) = ((1.0 - c) * rest_volume[*t], (1.0 + e) * rest_volume[*t]);
+            if lo > 0.0 && hi > 0.0 && !dirty(*t, tet, moved, checked, outside) {
+                return false;
+            }
+            let v = tet_volume(&tet.map(|i| x[i as usize]));
             v < lo * (1.0 - 1e-9) || v > hi * (1.0 + 1e-9)
         })
         .count();
@@ -319,6 +417,114 @@ mod tests {
                 ((v - targets[t]) / targets[t]).abs() < 1e-9,
                 "tet {t}: {v} vs {}",
                 targets[t]
+            );
+        }
+    }
+
+    /// The sweep of `project_volumes` before it skipped untouched tets: every tet checked in
+    /// every sweep.
+    fn reference(x: &mut [DVec3], inv: &[f64], tets: &[[u32; 4]], rest: &[f64], c: f64) -> usize {
+        let mut last = 0;
+        for _ in 0..4 {
+            let mut count = 0;
+            for (t, tet) in tets.iter().enumerate() {
+                let p = tet.map(|i| x[i as usize]);
+                let v = tet_volume(&p);
+                let (lo, hi) = ((1.0 - c) * rest[t], (1.0 + c) * rest[t]);
+                let target = if v < lo * (1.0 - 1e-12) {
+                    lo
+                } else if v > hi * (1.0 + 1e-12) {
+                    hi
+                } else {
+                    continue;
+                };
+                count += 1;
+                let w = tet.map(|i| inv[i as usize]);
+                let Some(l) = solve_lambda(&p, &w, target, LambdaSolve::ExactCubic) else {
+                    continue;
+                };
+                let g = tet_volume_gradient(&p);
+                for k in 0..4 {
+                    x[tet[k] as usize] += l * w[k] * g[k];
+                }
+            }
+            last = count;
+            if count == 0 {
+                break;
+            }
+        }
+        last
+    }
+
+    #[test]
+    fn skipping_untouched_tets_is_bit_identical() {
+        // a jittered 5×5×5 lattice, each cube split into 6 tets (Kuhn), some vertices fixed
+        let n = 5;
+        let id = |i: usize, j: usize, k: usize| (i + n * (j + n * k)) as u32;
+        let mut seed = 99u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        let rest_x: Vec<DVec3> = (0..n * n * n)
+            .map(|q| DVec3::new((q % n) as f64, ((q / n) % n) as f64, (q / (n * n)) as f64))
+            .collect();
+        let mut tets = Vec::new();
+        for k in 0..n - 1 {
+            for j in 0..n - 1 {
+                for i in 0..n - 1 {
+                    let c = |a: usize, b: usize, d: usize| id(i + a, j + b, k + d);
+                    let (v0, v7) = (c(0, 0, 0), c(1, 1, 1));
+                    for (p, q) in [
+                        (c(1, 0, 0), c(1, 1, 0)),
+                        (c(1, 1, 0), c(0, 1, 0)),
+                        (c(0, 1, 0), c(0, 1, 1)),
+                        (c(0, 1, 1), c(0, 0, 1)),
+                        (c(0, 0, 1), c(1, 0, 1)),
+                        (c(1, 0, 1), c(1, 0, 0)),
+                    ] {
+                        let mut t = [v0, p, q, v7];
+                        let pos = t.map(|i| rest_x[i as usize]);
+                        if tet_volume(&pos) < 0.0 {
+                            t.swap(1, 2);
+                        }
+                        tets.push(t);
+                    }
+                }
+            }
+        }
+        let rest: Vec<f64> = tets
+            .iter()
+            .map(|t| tet_volume(&t.map(|i| rest_x[i as usize])))
+            .collect();
+        let inv: Vec<f64> = (0..rest_x.len())
+            .map(|q| if q % 7 == 0 { 0.0 } else { 1.0 + rnd().abs() })
+            .collect();
+        let x0: Vec<DVec3> = rest_x
+            .iter()
+            .map(|p| *p + 0.25 * DVec3::new(rnd(), rnd(), rnd()))
+            .collect();
+        let mut a = x0.clone();
+        let last = reference(&mut a, &inv, &tets, &rest, 0.03);
+        let mut b = x0.clone();
+        let st = project_volumes(
+            &mut b,
+            &inv,
+            &tets,
+            &rest,
+            0.03,
+            0.03,
+            LambdaSolve::ExactCubic,
+            4,
+            None,
+        );
+        assert!(st.violating > 50 && last > 0, "{st:?} {last}");
+        for (p, q) in a.iter().zip(&b) {
+            assert_eq!(
+                p.to_array().map(f64::to_bits),
+                q.to_array().map(f64::to_bits)
             );
         }
     }
