@@ -10,7 +10,9 @@
 //! matrix symmetric positive definite is the caller's job: pass negative semi-definite `K`
 //! and `D` (e.g. clamp a spring's transverse term under compression).
 
-use crate::solve::{CgSettings, CgWorkspace, CholeskySolver, SolveError, SolveInfo, solve_pcg};
+use crate::solve::{
+    CgSettings, CgWorkspace, CholeskySolver, Preconditioner, SolveError, SolveInfo, solve_pcg_with,
+};
 use crate::sparse::{BlockMatrix, BlockPattern};
 use glam::{DMat3, DVec3};
 use std::sync::Arc;
@@ -34,6 +36,7 @@ pub struct ImplicitSystem {
     pub rhs: Vec<DVec3>,
     h: f64,
     cg: CgWorkspace,
+    preconditioner: Preconditioner,
     cholesky: Option<CholeskySolver>,
 }
 
@@ -47,6 +50,7 @@ impl ImplicitSystem {
             rhs: vec![DVec3::ZERO; n],
             h: 0.0,
             cg: CgWorkspace::default(),
+            preconditioner: Preconditioner::default(),
             cholesky: None,
         }
     }
@@ -77,6 +81,11 @@ impl ImplicitSystem {
     /// directly (instead of through [`ImplicitSystem::begin`] and the `add_*` methods).
     pub fn set_step_size(&mut self, h: f64) {
         self.h = h;
+    }
+
+    /// Chooses the preconditioner of [`LinearSolver::Cg`] (default block Jacobi).
+    pub fn set_preconditioner(&mut self, preconditioner: Preconditioner) {
+        self.preconditioner = preconditioner;
     }
 
     /// The step size of the current step.
@@ -113,9 +122,15 @@ impl ImplicitSystem {
         dv: &mut [DVec3],
     ) -> Result<SolveInfo, SolveError> {
         match solver {
-            LinearSolver::Cg(s) => {
-                solve_pcg(&self.matrix, &self.rhs, constrained, dv, s, &mut self.cg)
-            }
+            LinearSolver::Cg(s) => solve_pcg_with(
+                &self.matrix,
+                &self.rhs,
+                constrained,
+                dv,
+                s,
+                self.preconditioner,
+                &mut self.cg,
+            ),
             LinearSolver::Cholesky => {
                 let fresh = match &self.cholesky {
                     Some(c) => !c.matches(&self.matrix.pattern, constrained),

@@ -82,6 +82,8 @@ pub struct CgWorkspace {
     pinv: Vec<DMat3>,
     partial: Vec<f64>,
     free: FreeSlots,
+    t: Vec<DVec3>,
+    z: Vec<DVec3>,
 }
 
 /// For each free row, its slots whose column is free too (the search direction is zero on
@@ -93,6 +95,8 @@ struct FreeSlots {
     constrained: Vec<bool>,
     ptr: Vec<u32>,
     slots: Vec<u32>,
+    /// Position in `slots` of each free row's diagonal slot.
+    diag: Vec<u32>,
 }
 
 impl FreeSlots {
@@ -107,8 +111,14 @@ impl FreeSlots {
         self.constrained.extend_from_slice(constrained);
         self.ptr.clear();
         self.slots.clear();
+        self.diag.clear();
         self.ptr.push(0);
         for i in 0..p.n() {
+            let below = p.row_range(i).0..p.diag_slot(i);
+            self.diag.push(
+                (self.slots.len() + below.filter(|&k| !constrained[p.col(k) as usize]).count())
+                    as u32,
+            );
             if !constrained[i] {
                 let (a, b) = p.row_range(i);
                 self.slots.extend(
@@ -209,14 +219,178 @@ fn jacobi_apply(constrained: &[bool], pinv: &[DMat3], r: &[DVec3], z: &mut [DVec
     });
 }
 
-/// Block-Jacobi preconditioned CG with Baraff–Witkin filtering (1998, §5.3).
-///
-/// On entry `dv` holds the prescribed values on constrained rows (and a warm start elsewhere);
-/// on exit it holds the solution. `constrained[i]` marks rows whose `dv` is prescribed. The
-/// iteration stops when `‖r‖²_{P⁻¹} ≤ tol²·‖Sb‖²_{P⁻¹}` (`S` the filter). Reductions use a
-/// fixed chunking, so the result is bit-identical whatever the rayon thread count. Each
-/// iteration runs three row passes (product and `cᵀq`; updates, preconditioner and `rᵀs`;
-/// the new direction), each over the same fixed chunks.
+/// Preconditioner of [`solve_pcg_with`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Preconditioner {
+    /// Inverse 3×3 diagonal blocks (parallel, cheap, many iterations on stiff systems).
+    #[default]
+    BlockJacobi,
+    /// Block symmetric Gauss–Seidel, `P = (D + L)·D⁻¹·(D + Lᵀ)` over the free rows: SPD for
+    /// any SPD `A` (no breakdown, unlike incomplete factorisations), fewer iterations, but
+    /// each application is a serial forward and backward sweep. Needs a symmetric matrix.
+    BlockSymmetricGaussSeidel,
+}
+
+/// `(D + L)·y = r` over the free rows (zero on constrained rows); `L` the strictly lower free
+/// blocks, `D⁻¹` given as `pinv`.
+fn lower_solve(
+    a: &BlockMatrix,
+    fs: &FreeSlots,
+    constrained: &[bool],
+    pinv: &[DMat3],
+    r: &[DVec3],
+    y: &mut [DVec3],
+) {
+    let (cols, blocks) = (a.pattern.cols(), &a.blocks[..]);
+    for i in 0..y.len() {
+        if constrained[i] {
+            y[i] = DVec3::ZERO;
+            continue;
+        }
+        let mut acc = r[i];
+        for &k in &fs.slots[fs.ptr[i] as usize..fs.diag[i] as usize] {
+            let k = k as usize;
+            acc -= blocks[k] * y[cols[k] as usize];
+        }
+        y[i] = pinv[i] * acc;
+    }
+}
+
+/// `(D + U)·y = r` over the free rows (zero on constrained rows), `U = Lᵀ`.
+fn upper_solve(
+    a: &BlockMatrix,
+    fs: &FreeSlots,
+    constrained: &[bool],
+    pinv: &[DMat3],
+    r: &[DVec3],
+    y: &mut [DVec3],
+) {
+    let (cols, blocks) = (a.pattern.cols(), &a.blocks[..]);
+    for i in (0..y.len()).rev() {
+        if constrained[i] {
+            y[i] = DVec3::ZERO;
+            continue;
+        }
+        let mut acc = r[i];
+        for &k in &fs.slots[fs.diag[i] as usize + 1..fs.ptr[i + 1] as usize] {
+            let k = k as usize;
+            acc -= blocks[k] * y[cols[k] as usize];
+        }
+        y[i] = pinv[i] * acc;
+    }
+}
+
+/// PCG with the block symmetric Gauss–Seidel preconditioner `P = (D + L)·D⁻¹·(D + U)`, run
+/// with Eisenstat's trick (1981): CG on `Â = (D + L)⁻¹·A·(D + U)⁻¹` preconditioned by `D`,
+/// whose product `Â·p = t + (D + L)⁻¹·(p − D·t)`, `t = (D + U)⁻¹·p`, costs one forward and
+/// one backward sweep and no separate product with `A`. The iterates are those of SSOR-PCG
+/// on the correction `A_ff·e = S(b − A·dv)` from `e = 0` (the same stopping test,
+/// `rᵀP⁻¹r ≤ tol²·(Sb)ᵀP⁻¹(Sb)`). Serial, hence independent of the thread count.
+fn solve_pcg_sgs(
+    a: &BlockMatrix,
+    b: &[DVec3],
+    constrained: &[bool],
+    dv: &mut [DVec3],
+    settings: &CgSettings,
+    ws: &mut CgWorkspace,
+) -> Result<SolveInfo, SolveError> {
+    let n = a.pattern.n();
+    for v in [
+        &mut ws.r, &mut ws.c, &mut ws.q, &mut ws.s, &mut ws.t, &mut ws.z,
+    ] {
+        v.resize(n, DVec3::ZERO);
+    }
+    ws.pinv.resize(n, DMat3::ZERO);
+    ws.free.update(&a.pattern, constrained);
+    jacobi_setup(a, &mut ws.pinv);
+    let p = &*a.pattern;
+    let (cols, blocks) = (p.cols(), &a.blocks[..]);
+    let d = |i: usize| blocks[p.diag_slot(i)];
+    let (fs, pinv) = (&ws.free, &ws.pinv);
+    // δ0 = (Sb)ᵀ P⁻¹ (Sb) = b̂ᵀ D b̂, b̂ = (D + L)⁻¹ Sb
+    lower_solve(a, fs, constrained, pinv, b, &mut ws.r);
+    let delta0: f64 = (0..n).map(|i| ws.r[i].dot(d(i) * ws.r[i])).sum();
+    if !delta0.is_finite() {
+        return Err(SolveError::NonFinite);
+    }
+    if delta0 == 0.0 {
+        return Ok(SolveInfo::default());
+    }
+    // r̂ = (D + L)⁻¹ S(b − A·dv), ĉ = D r̂, x̂ = 0
+    a.mul_vec(dv, &mut ws.q);
+    for i in 0..n {
+        ws.t[i] = if constrained[i] {
+            DVec3::ZERO
+        } else {
+            b[i] - ws.q[i]
+        };
+    }
+    lower_solve(a, fs, constrained, pinv, &ws.t, &mut ws.r);
+    let (r, c, u, x, t, z) = (
+        &mut ws.r, &mut ws.c, &mut ws.q, &mut ws.s, &mut ws.t, &mut ws.z,
+    );
+    for i in 0..n {
+        c[i] = d(i) * r[i];
+        x[i] = DVec3::ZERO;
+    }
+    let mut delta: f64 = (0..n).map(|i| r[i].dot(c[i])).sum();
+    let eps2 = settings.tolerance * settings.tolerance;
+    let mut it = 0;
+    while delta > eps2 * delta0 && it < settings.max_iterations {
+        // t = (D + U)⁻¹ ĉ; u = (D + L)⁻¹ (ĉ − D t); q̂ = t + u
+        upper_solve(a, fs, constrained, pinv, c, t);
+        let mut cq = 0.0;
+        for i in 0..n {
+            if constrained[i] {
+                u[i] = DVec3::ZERO;
+                continue;
+            }
+            let mut acc = c[i] - d(i) * t[i];
+            for &k in &fs.slots[fs.ptr[i] as usize..fs.diag[i] as usize] {
+                let k = k as usize;
+                acc -= blocks[k] * u[cols[k] as usize];
+            }
+            u[i] = pinv[i] * acc;
+            cq += c[i].dot(t[i] + u[i]);
+        }
+        if cq <= 0.0 || !cq.is_finite() {
+            if !cq.is_finite() {
+                return Err(SolveError::NonFinite);
+            }
+            break;
+        }
+        let alpha = delta / cq;
+        let old = delta;
+        delta = 0.0;
+        for i in 0..n {
+            x[i] += alpha * c[i];
+            r[i] -= alpha * (t[i] + u[i]);
+            z[i] = d(i) * r[i];
+            delta += r[i].dot(z[i]);
+        }
+        let beta = delta / old;
+        for i in 0..n {
+            c[i] = z[i] + beta * c[i];
+        }
+        it += 1;
+    }
+    if !delta.is_finite() {
+        return Err(SolveError::NonFinite);
+    }
+    // e = (D + U)⁻¹ x̂
+    upper_solve(a, fs, constrained, pinv, x, t);
+    for i in 0..n {
+        if !constrained[i] {
+            dv[i] += t[i];
+        }
+    }
+    Ok(SolveInfo {
+        iterations: it,
+        relative_residual: (delta / delta0).max(0.0).sqrt(),
+    })
+}
+
+/// [`solve_pcg_with`] with the block-Jacobi preconditioner.
 pub fn solve_pcg(
     a: &BlockMatrix,
     b: &[DVec3],
@@ -225,6 +399,38 @@ pub fn solve_pcg(
     settings: &CgSettings,
     ws: &mut CgWorkspace,
 ) -> Result<SolveInfo, SolveError> {
+    solve_pcg_with(
+        a,
+        b,
+        constrained,
+        dv,
+        settings,
+        Preconditioner::BlockJacobi,
+        ws,
+    )
+}
+
+/// Preconditioned CG with Baraff–Witkin filtering (1998, §5.3).
+///
+/// On entry `dv` holds the prescribed values on constrained rows (and a warm start elsewhere);
+/// on exit it holds the solution. `constrained[i]` marks rows whose `dv` is prescribed. The
+/// iteration stops when `‖r‖²_{P⁻¹} ≤ tol²·‖Sb‖²_{P⁻¹}` (`S` the filter). Reductions use a
+/// fixed chunking, so the result is bit-identical whatever the rayon thread count. Each
+/// iteration runs three row passes (product and `cᵀq`; updates, preconditioner and `rᵀs`;
+/// the new direction), each over the same fixed chunks; block symmetric Gauss–Seidel adds
+/// its serial sweeps.
+pub fn solve_pcg_with(
+    a: &BlockMatrix,
+    b: &[DVec3],
+    constrained: &[bool],
+    dv: &mut [DVec3],
+    settings: &CgSettings,
+    preconditioner: Preconditioner,
+    ws: &mut CgWorkspace,
+) -> Result<SolveInfo, SolveError> {
+    if preconditioner == Preconditioner::BlockSymmetricGaussSeidel {
+        return solve_pcg_sgs(a, b, constrained, dv, settings, ws);
+    }
     let n = a.pattern.n();
     if constrained.len() != n {
         return Err(SolveError::MaskLength {
@@ -637,16 +843,27 @@ mod tests {
         ch.solve(&a, &b, &mut x2).expect("llt");
         let bn = b.iter().map(|v| v.length_squared()).sum::<f64>().sqrt();
         assert!(residual(&a, &b, &x2, &c) < 1e-10 * bn);
-        let mut x1 = z.clone();
-        let mut ws = CgWorkspace::default();
-        let info = solve_pcg(&a, &b, &c, &mut x1, &settings, &mut ws).expect("pcg");
-        let res = residual(&a, &b, &x1, &c);
-        assert!(res < 1e-10 * bn, "{info:?} {res}");
-        for i in 0..n {
-            assert!((x1[i] - x2[i]).length() < 1e-7 * (1.0 + x2[i].length()));
-            if c[i] {
-                assert_eq!(x1[i], z[i]);
-                assert_eq!(x2[i], z[i]);
+        for pre in [
+            Preconditioner::BlockJacobi,
+            Preconditioner::BlockSymmetricGaussSeidel,
+        ] {
+            // from zero and from a warm start
+            for warm in [0.0, 0.1] {
+                let mut x1: Vec<DVec3> = (0..n)
+                    .map(|i| if c[i] { z[i] } else { warm * DVec3::ONE })
+                    .collect();
+                let mut ws = CgWorkspace::default();
+                let info =
+                    solve_pcg_with(&a, &b, &c, &mut x1, &settings, pre, &mut ws).expect("pcg");
+                let res = residual(&a, &b, &x1, &c);
+                assert!(res < 1e-10 * bn, "{pre:?} {info:?} {res}");
+                for i in 0..n {
+                    assert!((x1[i] - x2[i]).length() < 1e-7 * (1.0 + x2[i].length()));
+                    if c[i] {
+                        assert_eq!(x1[i], z[i]);
+                        assert_eq!(x2[i], z[i]);
+                    }
+                }
             }
         }
     }

@@ -9,7 +9,7 @@ use crate::layers::{TissueMesh, orient_positive};
 use crate::material::TissueMaterial;
 use glam::{DMat3, DVec3};
 use snug_numerics::implicit::{ImplicitSystem, LinearSolver};
-use snug_numerics::solve::CgSettings;
+use snug_numerics::solve::{CgSettings, Preconditioner};
 use snug_numerics::sparse::BlockPattern;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -269,7 +269,11 @@ impl SkinBody {
                 tolerance: 1e-5,
                 max_iterations: 300,
             }),
-            system: ImplicitSystem::new(pattern),
+            system: {
+                let mut s = ImplicitSystem::new(pattern);
+                s.set_preconditioner(Preconditioner::BlockSymmetricGaussSeidel);
+                s
+            },
             dofs,
             constrained,
             local_mass,
@@ -293,10 +297,16 @@ impl SkinBody {
         })
     }
 
-    /// Chooses the linear solver (default: block-Jacobi PCG, tolerance 1e-5, warm-started from
-    /// the previous step's Δv; faster than Cholesky here, see docs/benchmarks.md).
+    /// Chooses the linear solver (default: PCG, tolerance 1e-5, warm-started from the previous
+    /// step's Δv; faster than Cholesky here, see docs/benchmarks.md).
     pub fn set_linear_solver(&mut self, solver: LinearSolver) {
         self.solver = solver;
+    }
+
+    /// Chooses the preconditioner of the PCG solver (default block symmetric Gauss–Seidel:
+    /// about a third of block Jacobi's iterations on the tissue systems, docs/benchmarks.md).
+    pub fn set_preconditioner(&mut self, preconditioner: Preconditioner) {
+        self.system.set_preconditioner(preconditioner);
     }
 
     /// The material.
