@@ -109,10 +109,8 @@ pub(crate) struct Assembly {
     row_src: Vec<u32>,
     /// Whether a row is constrained (its right-hand side is not needed).
     row_constrained: Vec<bool>,
-    /// Matrix block of each primary slot (copied or transposed into the system's matrix).
-    upper: Vec<DMat3>,
-    /// `K_ij·v_j` of each primary slot.
-    kv_primary: Vec<DVec3>,
+    /// `(mirror slot, primary slot)` pairs.
+    mirrors: Vec<(u32, u32)>,
     /// `K_ijᵀ·v_i` of each primary slot with a mirror (the mirror's `K_ji·v_i`).
     kv_mirror: Vec<DVec3>,
     /// `K_ij·v_j` of each slot (summed into the right-hand side per row).
@@ -210,6 +208,14 @@ impl Assembly {
         let (edge_ptr, edge_src) = bucket(nnz, edge_pairs);
         let (tet_ptr, tet_src) = bucket(nnz, tet_pairs);
         let (row_ptr, row_src) = bucket(pattern.n(), row_pairs);
+        let mirrors = slot_kind
+            .iter()
+            .enumerate()
+            .filter_map(|(s, k)| match k {
+                SlotKind::Mirror(m) => Some((s as u32, *m)),
+                _ => None,
+            })
+            .collect();
         Self {
             edge_out: vec![EdgeOut::default(); edges.len()],
             tet_jac: vec![TetJac::default(); tets.len()],
@@ -225,8 +231,7 @@ impl Assembly {
             row_ptr,
             row_src,
             row_constrained: constrained.to_vec(),
-            upper: vec![DMat3::ZERO; nnz],
-            kv_primary: vec![DVec3::ZERO; nnz],
+            mirrors,
             kv_mirror: vec![DVec3::ZERO; nnz],
             kv: vec![DVec3::ZERO; nnz],
         }
@@ -293,10 +298,23 @@ impl Assembly {
             let m = inp.mass[row];
             DMat3::from_diagonal(DVec3::splat(m + h * inp.global_damping * m))
         };
-        // primary slots: sum the contributions (edges, then tets, in code order)
+        // primary slots: sum the contributions (edges, then tets, in code order); constrained
+        // rows: mass block only; mirrors: below
         let primary = |s: usize, (block, (kv, kvm)): (&mut DMat3, (&mut DVec3, &mut DVec3))| {
-            if kinds[s] != SlotKind::Primary {
-                return;
+            let row = sr[s] as usize;
+            let col = cols[s] as usize;
+            match kinds[s] {
+                SlotKind::Primary => {}
+                SlotKind::Mirror(_) => return,
+                SlotKind::Constrained => {
+                    *block = if col == row {
+                        mass_block(row)
+                    } else {
+                        DMat3::ZERO
+                    };
+                    *kv = DVec3::ZERO;
+                    return;
+                }
             }
             let mut k = DMat3::ZERO;
             let mut d = DMat3::ZERO;
@@ -317,8 +335,6 @@ impl Assembly {
             }
             let k = k + kt;
             let d = d + zv * kt;
-            let row = sr[s] as usize;
-            let col = cols[s] as usize;
             let mut a = -h2 * k - h * d;
             if row == col {
                 a += mass_block(row);
@@ -327,55 +343,25 @@ impl Assembly {
             *kv = k * inp.v[inp.dofs[col] as usize];
             *kvm = k.transpose() * inp.v[inp.dofs[row] as usize];
         };
-        let (up, kvp, kvm) = (&mut self.upper, &mut self.kv_primary, &mut self.kv_mirror);
-        if up.len() >= PAR_MIN {
-            up.par_iter_mut()
-                .zip(kvp.par_iter_mut().zip(kvm.par_iter_mut()))
+        let (blocks, kv, kvm) = (&mut sys.matrix.blocks, &mut self.kv, &mut self.kv_mirror);
+        if blocks.len() >= PAR_MIN {
+            blocks
+                .par_iter_mut()
+                .zip(kv.par_iter_mut().zip(kvm.par_iter_mut()))
                 .enumerate()
                 .with_min_len(MIN_LEN)
                 .for_each(|(s, o)| primary(s, o));
         } else {
-            up.iter_mut()
-                .zip(kvp.iter_mut().zip(kvm.iter_mut()))
+            blocks
+                .iter_mut()
+                .zip(kv.iter_mut().zip(kvm.iter_mut()))
                 .enumerate()
                 .for_each(|(s, o)| primary(s, o));
         }
-        // every slot: copy, transpose or (constrained row) mass only
-        let (up, kvp, kvm) = (&self.upper, &self.kv_primary, &self.kv_mirror);
-        let fill = |s: usize, (block, kv): (&mut DMat3, &mut DVec3)| match kinds[s] {
-            SlotKind::Primary => {
-                *block = up[s];
-                *kv = kvp[s];
-            }
-            SlotKind::Mirror(m) => {
-                *block = up[m as usize].transpose();
-                *kv = kvm[m as usize];
-            }
-            SlotKind::Constrained => {
-                let row = sr[s] as usize;
-                *block = if cols[s] as usize == row {
-                    mass_block(row)
-                } else {
-                    DMat3::ZERO
-                };
-                *kv = DVec3::ZERO;
-            }
-        };
-        if self.kv.len() >= PAR_MIN {
-            sys.matrix
-                .blocks
-                .par_iter_mut()
-                .zip(self.kv.par_iter_mut())
-                .enumerate()
-                .with_min_len(MIN_LEN)
-                .for_each(|(s, o)| fill(s, o));
-        } else {
-            sys.matrix
-                .blocks
-                .iter_mut()
-                .zip(self.kv.iter_mut())
-                .enumerate()
-                .for_each(|(s, o)| fill(s, o));
+        // mirrors: the transpose of their primary slot (a serial copy)
+        for &(s, m) in &self.mirrors {
+            blocks[s as usize] = blocks[m as usize].transpose();
+            kv[s as usize] = kvm[m as usize];
         }
         let ne2 = 2 * self.edges.len() as u32;
         let (rp, rs, kvs, rc) = (
