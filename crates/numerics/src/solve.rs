@@ -220,15 +220,17 @@ fn jacobi_apply(constrained: &[bool], pinv: &[DMat3], r: &[DVec3], z: &mut [DVec
 }
 
 /// Preconditioner of [`solve_pcg_with`].
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub enum Preconditioner {
     /// Inverse 3×3 diagonal blocks (parallel, cheap, many iterations on stiff systems).
     #[default]
     BlockJacobi,
-    /// Block symmetric Gauss–Seidel, `P = (D + L)·D⁻¹·(D + Lᵀ)` over the free rows: SPD for
-    /// any SPD `A` (no breakdown, unlike incomplete factorisations), fewer iterations, but
-    /// each application is a serial forward and backward sweep. Needs a symmetric matrix.
-    BlockSymmetricGaussSeidel,
+    /// Block SSOR with relaxation `ω` in `(0, 2)` (`1`: symmetric Gauss–Seidel),
+    /// `P ∝ (D/ω + L)·(D/ω)⁻¹·(D/ω + Lᵀ)` over the free rows: SPD for any SPD `A` (no
+    /// breakdown, unlike incomplete factorisations), fewer iterations, but each application is
+    /// a serial forward and backward sweep. Needs a symmetric matrix. An `ω` outside `(0, 2)`
+    /// is taken as `1`.
+    BlockSsor(f64),
 }
 
 /// `(D + L)·y = r` over the free rows (zero on constrained rows); `L` the strictly lower free
@@ -280,18 +282,20 @@ fn upper_solve(
     }
 }
 
-/// PCG with the block symmetric Gauss–Seidel preconditioner `P = (D + L)·D⁻¹·(D + U)`, run
-/// with Eisenstat's trick (1981): CG on `Â = (D + L)⁻¹·A·(D + U)⁻¹` preconditioned by `D`,
-/// whose product `Â·p = t + (D + L)⁻¹·(p − D·t)`, `t = (D + U)⁻¹·p`, costs one forward and
-/// one backward sweep and no separate product with `A`. The iterates are those of SSOR-PCG
-/// on the correction `A_ff·e = S(b − A·dv)` from `e = 0` (the same stopping test,
+/// PCG with the block SSOR preconditioner `P = (D̃ + L)·D̃⁻¹·(D̃ + U)`, `D̃ = D/ω` (a scalar
+/// factor, irrelevant to CG, dropped), run with Eisenstat's trick (1981): CG on
+/// `Â = (D̃ + L)⁻¹·A·(D̃ + U)⁻¹` preconditioned by `D̃`, whose product
+/// `Â·p = t + (D̃ + L)⁻¹·(p − (2 − ω)·D̃·t)`, `t = (D̃ + U)⁻¹·p`, costs one forward and one
+/// backward sweep and no separate product with `A`. The iterates are those of SSOR-PCG on the
+/// correction `A_ff·e = S(b − A·dv)` from `e = 0` (the same stopping test,
 /// `rᵀP⁻¹r ≤ tol²·(Sb)ᵀP⁻¹(Sb)`). Serial, hence independent of the thread count.
-fn solve_pcg_sgs(
+fn solve_pcg_ssor(
     a: &BlockMatrix,
     b: &[DVec3],
     constrained: &[bool],
     dv: &mut [DVec3],
     settings: &CgSettings,
+    omega: f64,
     ws: &mut CgWorkspace,
 ) -> Result<SolveInfo, SolveError> {
     let n = a.pattern.n();
@@ -303,11 +307,16 @@ fn solve_pcg_sgs(
     ws.pinv.resize(n, DMat3::ZERO);
     ws.free.update(&a.pattern, constrained);
     jacobi_setup(a, &mut ws.pinv);
+    // D̃⁻¹ = ω·D⁻¹
+    for pi in &mut ws.pinv {
+        *pi = omega * *pi;
+    }
     let p = &*a.pattern;
     let (cols, blocks) = (p.cols(), &a.blocks[..]);
-    let d = |i: usize| blocks[p.diag_slot(i)];
+    let d = |i: usize| blocks[p.diag_slot(i)] * (1.0 / omega);
+    let w2 = 2.0 - omega;
     let (fs, pinv) = (&ws.free, &ws.pinv);
-    // δ0 = (Sb)ᵀ P⁻¹ (Sb) = b̂ᵀ D b̂, b̂ = (D + L)⁻¹ Sb
+    // δ0 = (Sb)ᵀ P⁻¹ (Sb) = b̂ᵀ D̃ b̂, b̂ = (D̃ + L)⁻¹ Sb
     lower_solve(a, fs, constrained, pinv, b, &mut ws.r);
     let delta0: f64 = (0..n).map(|i| ws.r[i].dot(d(i) * ws.r[i])).sum();
     if !delta0.is_finite() {
@@ -316,7 +325,7 @@ fn solve_pcg_sgs(
     if delta0 == 0.0 {
         return Ok(SolveInfo::default());
     }
-    // r̂ = (D + L)⁻¹ S(b − A·dv), ĉ = D r̂, x̂ = 0
+    // r̂ = (D̃ + L)⁻¹ S(b − A·dv), ĉ = D̃ r̂, x̂ = 0
     a.mul_vec(dv, &mut ws.q);
     for i in 0..n {
         ws.t[i] = if constrained[i] {
@@ -337,7 +346,7 @@ fn solve_pcg_sgs(
     let eps2 = settings.tolerance * settings.tolerance;
     let mut it = 0;
     while delta > eps2 * delta0 && it < settings.max_iterations {
-        // t = (D + U)⁻¹ ĉ; u = (D + L)⁻¹ (ĉ − D t); q̂ = t + u
+        // t = (D̃ + U)⁻¹ ĉ; u = (D̃ + L)⁻¹ (ĉ − (2 − ω) D̃ t); q̂ = t + u
         upper_solve(a, fs, constrained, pinv, c, t);
         let mut cq = 0.0;
         for i in 0..n {
@@ -345,7 +354,7 @@ fn solve_pcg_sgs(
                 u[i] = DVec3::ZERO;
                 continue;
             }
-            let mut acc = c[i] - d(i) * t[i];
+            let mut acc = c[i] - w2 * (d(i) * t[i]);
             for &k in &fs.slots[fs.ptr[i] as usize..fs.diag[i] as usize] {
                 let k = k as usize;
                 acc -= blocks[k] * u[cols[k] as usize];
@@ -377,7 +386,7 @@ fn solve_pcg_sgs(
     if !delta.is_finite() {
         return Err(SolveError::NonFinite);
     }
-    // e = (D + U)⁻¹ x̂
+    // e = (D̃ + U)⁻¹ x̂
     upper_solve(a, fs, constrained, pinv, x, t);
     for i in 0..n {
         if !constrained[i] {
@@ -428,8 +437,13 @@ pub fn solve_pcg_with(
     preconditioner: Preconditioner,
     ws: &mut CgWorkspace,
 ) -> Result<SolveInfo, SolveError> {
-    if preconditioner == Preconditioner::BlockSymmetricGaussSeidel {
-        return solve_pcg_sgs(a, b, constrained, dv, settings, ws);
+    if let Preconditioner::BlockSsor(omega) = preconditioner {
+        let omega = if omega > 0.0 && omega < 2.0 {
+            omega
+        } else {
+            1.0
+        };
+        return solve_pcg_ssor(a, b, constrained, dv, settings, omega, ws);
     }
     let n = a.pattern.n();
     if constrained.len() != n {
@@ -845,7 +859,8 @@ mod tests {
         assert!(residual(&a, &b, &x2, &c) < 1e-10 * bn);
         for pre in [
             Preconditioner::BlockJacobi,
-            Preconditioner::BlockSymmetricGaussSeidel,
+            Preconditioner::BlockSsor(1.0),
+            Preconditioner::BlockSsor(1.4),
         ] {
             // from zero and from a warm start
             for warm in [0.0, 0.1] {

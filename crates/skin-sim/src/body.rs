@@ -96,6 +96,10 @@ pub struct SkinBody {
 
 const NONE: u32 = u32::MAX;
 
+/// Relaxation of the default block-SSOR preconditioner: 1.4 took the fewest CG iterations
+/// (over 1.0, 1.2, 1.6) on the bench's arm and torso (docs/benchmarks.md, "Skin step").
+pub const SSOR_OMEGA: f64 = 1.4;
+
 impl SkinBody {
     /// Builds the engine from a mesh and material (validated).
     pub fn new(mut mesh: TissueMesh, material: TissueMaterial) -> Result<Self, SkinError> {
@@ -271,7 +275,7 @@ impl SkinBody {
             }),
             system: {
                 let mut s = ImplicitSystem::new(pattern);
-                s.set_preconditioner(Preconditioner::BlockSymmetricGaussSeidel);
+                s.set_preconditioner(Preconditioner::BlockSsor(SSOR_OMEGA));
                 s
             },
             dofs,
@@ -303,8 +307,9 @@ impl SkinBody {
         self.solver = solver;
     }
 
-    /// Chooses the preconditioner of the PCG solver (default block symmetric Gauss–Seidel:
-    /// about a third of block Jacobi's iterations on the tissue systems, docs/benchmarks.md).
+    /// Chooses the preconditioner of the PCG solver (default block SSOR, `ω` =
+    /// [`SSOR_OMEGA`]: about a quarter of block Jacobi's iterations on the tissue systems,
+    /// docs/benchmarks.md).
     pub fn set_preconditioner(&mut self, preconditioner: Preconditioner) {
         self.system.set_preconditioner(preconditioner);
     }

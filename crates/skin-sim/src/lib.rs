@@ -30,7 +30,7 @@ pub mod forces;
 pub mod layers;
 pub mod material;
 
-pub use body::{SkinBody, SkinStepStats};
+pub use body::{SSOR_OMEGA, SkinBody, SkinStepStats};
 pub use error::SkinError;
 pub use layers::{LayerProportions, Region, TetLayerBuilder, TissueMesh};
 pub use material::{LayerMaterial, TissueMaterial, VolumeRange};
