@@ -20,7 +20,8 @@ use std::sync::Arc;
 /// Which linear solver a step uses.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub enum LinearSolver {
-    /// Block-Jacobi preconditioned CG with the given settings.
+    /// Preconditioned CG with the given settings (preconditioner:
+    /// [`ImplicitSystem::set_preconditioner`], default block Jacobi).
     Cg(CgSettings),
     /// faer sparse Cholesky (symbolic once, numeric every step).
     #[default]

@@ -2,8 +2,9 @@
 //!
 //! What it is: the small set of pieces both `skin-sim` and `cloth-sim` need and neither should
 //! copy — [`mesh`] (triangle surfaces and a strict OBJ reader), [`sparse`] (symmetric 3×3
-//! block-sparse matrices whose pattern is built once), [`solve`] (block-Jacobi preconditioned,
-//! constraint-filtered CG after Baraff–Witkin 1998, and a faer sparse Cholesky), and
+//! block-sparse matrices whose pattern is built once), [`solve`] (block-Jacobi or block-SSOR
+//! preconditioned, constraint-filtered CG after Baraff–Witkin 1998, and a faer sparse
+//! Cholesky), and
 //! [`implicit`] (assembly of the implicit-Euler system `(M − h·D − h²·K)·Δv = h·(f + h·K·v)`).
 //!
 //! What it is not: a general linear-algebra library or a physics engine. It knows nothing of

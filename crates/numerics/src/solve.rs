@@ -1,4 +1,5 @@
-//! Linear solvers for the implicit-Euler system: filtered block-Jacobi PCG and sparse Cholesky.
+//! Linear solvers for the implicit-Euler system: filtered PCG (block-Jacobi or block-SSOR
+//! preconditioner) and sparse Cholesky.
 //!
 //! Both solve `A·Δv = b` where some block rows are *constrained*: their `Δv` is prescribed
 //! (zero for a pinned vertex, `v_target − v` for a kinematic one) and taken from the input
