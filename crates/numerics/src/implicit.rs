@@ -10,7 +10,9 @@
 //! matrix symmetric positive definite is the caller's job: pass negative semi-definite `K`
 //! and `D` (e.g. clamp a spring's transverse term under compression).
 
-use crate::solve::{CgSettings, CgWorkspace, CholeskySolver, SolveError, SolveInfo, solve_pcg};
+use crate::solve::{
+    CgSettings, CgWorkspace, CholeskySolver, Preconditioner, SolveError, SolveInfo, solve_pcg_with,
+};
 use crate::sparse::{BlockMatrix, BlockPattern};
 use glam::{DMat3, DVec3};
 use std::sync::Arc;
@@ -18,7 +20,8 @@ use std::sync::Arc;
 /// Which linear solver a step uses.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub enum LinearSolver {
-    /// Block-Jacobi preconditioned CG with the given settings.
+    /// Preconditioned CG with the given settings (preconditioner:
+    /// [`ImplicitSystem::set_preconditioner`], default block Jacobi).
     Cg(CgSettings),
     /// faer sparse Cholesky (symbolic once, numeric every step).
     #[default]
@@ -47,6 +50,7 @@ pub struct ImplicitSystem {
     pub rhs: Vec<DVec3>,
     h: f64,
     cg: CgWorkspace,
+    preconditioner: Preconditioner,
     cholesky: Option<CholeskySolver>,
     /// Per row: whether a [`DirectionConstraint`] holds it, its filter `S` (`I − n nᵀ` or 0)
     /// and the prescribed part `z` of `Δv`.
@@ -71,6 +75,7 @@ impl ImplicitSystem {
             rhs: vec![DVec3::ZERO; n],
             h: 0.0,
             cg: CgWorkspace::default(),
+            preconditioner: Preconditioner::default(),
             cholesky: None,
             dir_on: Vec::new(),
             dir_s: Vec::new(),
@@ -238,6 +243,11 @@ impl ImplicitSystem {
         self.h = h;
     }
 
+    /// Chooses the preconditioner of [`LinearSolver::Cg`] (default block Jacobi).
+    pub fn set_preconditioner(&mut self, preconditioner: Preconditioner) {
+        self.preconditioner = preconditioner;
+    }
+
     /// The step size of the current step.
     #[must_use]
     pub fn h(&self) -> f64 {
@@ -272,9 +282,15 @@ impl ImplicitSystem {
         dv: &mut [DVec3],
     ) -> Result<SolveInfo, SolveError> {
         match solver {
-            LinearSolver::Cg(s) => {
-                solve_pcg(&self.matrix, &self.rhs, constrained, dv, s, &mut self.cg)
-            }
+            LinearSolver::Cg(s) => solve_pcg_with(
+                &self.matrix,
+                &self.rhs,
+                constrained,
+                dv,
+                s,
+                self.preconditioner,
+                &mut self.cg,
+            ),
             LinearSolver::Cholesky => {
                 let fresh = match &self.cholesky {
                     Some(c) => !c.matches(&self.matrix.pattern, constrained),

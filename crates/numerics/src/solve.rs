@@ -1,4 +1,5 @@
-//! Linear solvers for the implicit-Euler system: filtered block-Jacobi PCG and sparse Cholesky.
+//! Linear solvers for the implicit-Euler system: filtered PCG (block-Jacobi or block-SSOR
+//! preconditioner) and sparse Cholesky.
 //!
 //! Both solve `A·Δv = b` where some block rows are *constrained*: their `Δv` is prescribed
 //! (zero for a pinned vertex, `v_target − v` for a kinematic one) and taken from the input
@@ -81,6 +82,55 @@ pub struct CgWorkspace {
     s: Vec<DVec3>,
     pinv: Vec<DMat3>,
     partial: Vec<f64>,
+    free: FreeSlots,
+    t: Vec<DVec3>,
+    z: Vec<DVec3>,
+}
+
+/// For each free row, its slots whose column is free too (the search direction is zero on
+/// constrained rows, so the other blocks multiply zeros); rebuilt when the pattern or the
+/// constraint mask changes.
+#[derive(Clone, Debug, Default)]
+struct FreeSlots {
+    pattern: Option<Arc<BlockPattern>>,
+    constrained: Vec<bool>,
+    ptr: Vec<u32>,
+    slots: Vec<u32>,
+    /// Position in `slots` of each free row's diagonal slot.
+    diag: Vec<u32>,
+}
+
+impl FreeSlots {
+    fn update(&mut self, p: &Arc<BlockPattern>, constrained: &[bool]) {
+        let same = self.pattern.as_ref().is_some_and(|q| Arc::ptr_eq(q, p))
+            && self.constrained == constrained;
+        if same {
+            return;
+        }
+        self.pattern = Some(p.clone());
+        self.constrained.clear();
+        self.constrained.extend_from_slice(constrained);
+        self.ptr.clear();
+        self.slots.clear();
+        self.diag.clear();
+        self.ptr.push(0);
+        for i in 0..p.n() {
+            let below = p.row_range(i).0..p.diag_slot(i);
+            self.diag.push(
+                (self.slots.len() + below.filter(|&k| !constrained[p.col(k) as usize]).count())
+                    as u32,
+            );
+            if !constrained[i] {
+                let (a, b) = p.row_range(i);
+                self.slots.extend(
+                    (a..b)
+                        .filter(|&k| !constrained[p.col(k) as usize])
+                        .map(|k| k as u32),
+                );
+            }
+            self.ptr.push(self.slots.len() as u32);
+        }
+    }
 }
 
 /// Rows per parallel chunk of the vector kernels; the chunking is fixed, so every reduction is
@@ -105,6 +155,26 @@ fn chunked_sum(n: usize, partial: &mut Vec<f64>, f: impl Fn(usize, usize) -> f64
     partial.iter().sum()
 }
 
+/// Runs `f(first_row, rows)` over fixed chunks of `y` (in parallel when large) and returns the
+/// sum of the chunk results in chunk order (deterministic, like [`chunked_sum`]).
+fn chunked_rows(
+    y: &mut [DVec3],
+    partial: &mut [f64],
+    f: impl Fn(usize, &mut [DVec3]) -> f64 + Sync,
+) -> f64 {
+    if y.len() >= PAR_MIN {
+        y.par_chunks_mut(CHUNK)
+            .zip(partial.par_iter_mut())
+            .enumerate()
+            .for_each(|(c, (ys, p))| *p = f(c * CHUNK, ys));
+    } else {
+        for (c, (ys, p)) in y.chunks_mut(CHUNK).zip(partial.iter_mut()).enumerate() {
+            *p = f(c * CHUNK, ys);
+        }
+    }
+    partial[..y.len().div_ceil(CHUNK)].iter().sum()
+}
+
 /// Runs `f(row, &mut y[row])` for every row, in fixed parallel chunks when large.
 fn for_rows(y: &mut [DVec3], f: impl Fn(usize, &mut DVec3) + Sync) {
     if y.len() >= PAR_MIN {
@@ -118,24 +188,6 @@ fn for_rows(y: &mut [DVec3], f: impl Fn(usize, &mut DVec3) + Sync) {
             f(i, yi);
         }
     }
-}
-
-/// `y_i = (A·x)_i` on free rows, `0` on constrained rows.
-fn masked_mul(a: &BlockMatrix, constrained: &[bool], x: &[DVec3], y: &mut [DVec3]) {
-    let p = &*a.pattern;
-    let (cols, blocks) = (p.cols(), &a.blocks[..]);
-    for_rows(y, |i, yi| {
-        *yi = if constrained[i] {
-            DVec3::ZERO
-        } else {
-            let (s, e) = p.row_range(i);
-            let mut acc = DVec3::ZERO;
-            for k in s..e {
-                acc += blocks[k] * x[cols[k] as usize];
-            }
-            acc
-        };
-    });
 }
 
 /// Inverse of a 3×3 block, or of its first diagonal entry if it is singular.
@@ -168,12 +220,187 @@ fn jacobi_apply(constrained: &[bool], pinv: &[DMat3], r: &[DVec3], z: &mut [DVec
     });
 }
 
-/// Block-Jacobi preconditioned CG with Baraff–Witkin filtering (1998, §5.3).
-///
-/// On entry `dv` holds the prescribed values on constrained rows (and a warm start elsewhere);
-/// on exit it holds the solution. `constrained[i]` marks rows whose `dv` is prescribed. The
-/// iteration stops when `‖r‖²_{P⁻¹} ≤ tol²·‖Sb‖²_{P⁻¹}` (`S` the filter). Reductions use a
-/// fixed chunking, so the result is bit-identical whatever the rayon thread count.
+/// Preconditioner of [`solve_pcg_with`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum Preconditioner {
+    /// Inverse 3×3 diagonal blocks (parallel, cheap, many iterations on stiff systems).
+    #[default]
+    BlockJacobi,
+    /// Block SSOR with relaxation `ω` in `(0, 2)` (`1`: symmetric Gauss–Seidel),
+    /// `P ∝ (D/ω + L)·(D/ω)⁻¹·(D/ω + Lᵀ)` over the free rows: SPD for any SPD `A` (no
+    /// breakdown, unlike incomplete factorisations), fewer iterations, but each application is
+    /// a serial forward and backward sweep. Needs a symmetric matrix. An `ω` outside `(0, 2)`
+    /// is taken as `1`.
+    BlockSsor(f64),
+}
+
+/// `(D + L)·y = r` over the free rows (zero on constrained rows); `L` the strictly lower free
+/// blocks, `D⁻¹` given as `pinv`.
+fn lower_solve(
+    a: &BlockMatrix,
+    fs: &FreeSlots,
+    constrained: &[bool],
+    pinv: &[DMat3],
+    r: &[DVec3],
+    y: &mut [DVec3],
+) {
+    let (cols, blocks) = (a.pattern.cols(), &a.blocks[..]);
+    for i in 0..y.len() {
+        if constrained[i] {
+            y[i] = DVec3::ZERO;
+            continue;
+        }
+        let mut acc = r[i];
+        for &k in &fs.slots[fs.ptr[i] as usize..fs.diag[i] as usize] {
+            let k = k as usize;
+            acc -= blocks[k] * y[cols[k] as usize];
+        }
+        y[i] = pinv[i] * acc;
+    }
+}
+
+/// `(D + U)·y = r` over the free rows (zero on constrained rows), `U = Lᵀ`.
+fn upper_solve(
+    a: &BlockMatrix,
+    fs: &FreeSlots,
+    constrained: &[bool],
+    pinv: &[DMat3],
+    r: &[DVec3],
+    y: &mut [DVec3],
+) {
+    let (cols, blocks) = (a.pattern.cols(), &a.blocks[..]);
+    for i in (0..y.len()).rev() {
+        if constrained[i] {
+            y[i] = DVec3::ZERO;
+            continue;
+        }
+        let mut acc = r[i];
+        for &k in &fs.slots[fs.diag[i] as usize + 1..fs.ptr[i + 1] as usize] {
+            let k = k as usize;
+            acc -= blocks[k] * y[cols[k] as usize];
+        }
+        y[i] = pinv[i] * acc;
+    }
+}
+
+/// PCG with the block SSOR preconditioner `P = (D̃ + L)·D̃⁻¹·(D̃ + U)`, `D̃ = D/ω` (a scalar
+/// factor, irrelevant to CG, dropped), run with Eisenstat's trick (1981): CG on
+/// `Â = (D̃ + L)⁻¹·A·(D̃ + U)⁻¹` preconditioned by `D̃`, whose product
+/// `Â·p = t + (D̃ + L)⁻¹·(p − (2 − ω)·D̃·t)`, `t = (D̃ + U)⁻¹·p`, costs one forward and one
+/// backward sweep and no separate product with `A`. The iterates are those of SSOR-PCG on the
+/// correction `A_ff·e = S(b − A·dv)` from `e = 0` (the same stopping test,
+/// `rᵀP⁻¹r ≤ tol²·(Sb)ᵀP⁻¹(Sb)`). Serial, hence independent of the thread count.
+fn solve_pcg_ssor(
+    a: &BlockMatrix,
+    b: &[DVec3],
+    constrained: &[bool],
+    dv: &mut [DVec3],
+    settings: &CgSettings,
+    omega: f64,
+    ws: &mut CgWorkspace,
+) -> Result<SolveInfo, SolveError> {
+    let n = a.pattern.n();
+    for v in [
+        &mut ws.r, &mut ws.c, &mut ws.q, &mut ws.s, &mut ws.t, &mut ws.z,
+    ] {
+        v.resize(n, DVec3::ZERO);
+    }
+    ws.pinv.resize(n, DMat3::ZERO);
+    ws.free.update(&a.pattern, constrained);
+    jacobi_setup(a, &mut ws.pinv);
+    // D̃⁻¹ = ω·D⁻¹
+    for pi in &mut ws.pinv {
+        *pi = omega * *pi;
+    }
+    let p = &*a.pattern;
+    let (cols, blocks) = (p.cols(), &a.blocks[..]);
+    let d = |i: usize| blocks[p.diag_slot(i)] * (1.0 / omega);
+    let w2 = 2.0 - omega;
+    let (fs, pinv) = (&ws.free, &ws.pinv);
+    // δ0 = (Sb)ᵀ P⁻¹ (Sb) = b̂ᵀ D̃ b̂, b̂ = (D̃ + L)⁻¹ Sb
+    lower_solve(a, fs, constrained, pinv, b, &mut ws.r);
+    let delta0: f64 = (0..n).map(|i| ws.r[i].dot(d(i) * ws.r[i])).sum();
+    if !delta0.is_finite() {
+        return Err(SolveError::NonFinite);
+    }
+    if delta0 == 0.0 {
+        return Ok(SolveInfo::default());
+    }
+    // r̂ = (D̃ + L)⁻¹ S(b − A·dv), ĉ = D̃ r̂, x̂ = 0
+    a.mul_vec(dv, &mut ws.q);
+    for i in 0..n {
+        ws.t[i] = if constrained[i] {
+            DVec3::ZERO
+        } else {
+            b[i] - ws.q[i]
+        };
+    }
+    lower_solve(a, fs, constrained, pinv, &ws.t, &mut ws.r);
+    let (r, c, u, x, t, z) = (
+        &mut ws.r, &mut ws.c, &mut ws.q, &mut ws.s, &mut ws.t, &mut ws.z,
+    );
+    for i in 0..n {
+        c[i] = d(i) * r[i];
+        x[i] = DVec3::ZERO;
+    }
+    let mut delta: f64 = (0..n).map(|i| r[i].dot(c[i])).sum();
+    let eps2 = settings.tolerance * settings.tolerance;
+    let mut it = 0;
+    while delta > eps2 * delta0 && it < settings.max_iterations {
+        // t = (D̃ + U)⁻¹ ĉ; u = (D̃ + L)⁻¹ (ĉ − (2 − ω) D̃ t); q̂ = t + u
+        upper_solve(a, fs, constrained, pinv, c, t);
+        let mut cq = 0.0;
+        for i in 0..n {
+            if constrained[i] {
+                u[i] = DVec3::ZERO;
+                continue;
+            }
+            let mut acc = c[i] - w2 * (d(i) * t[i]);
+            for &k in &fs.slots[fs.ptr[i] as usize..fs.diag[i] as usize] {
+                let k = k as usize;
+                acc -= blocks[k] * u[cols[k] as usize];
+            }
+            u[i] = pinv[i] * acc;
+            cq += c[i].dot(t[i] + u[i]);
+        }
+        if cq <= 0.0 || !cq.is_finite() {
+            if !cq.is_finite() {
+                return Err(SolveError::NonFinite);
+            }
+            break;
+        }
+        let alpha = delta / cq;
+        let old = delta;
+        delta = 0.0;
+        for i in 0..n {
+            x[i] += alpha * c[i];
+            r[i] -= alpha * (t[i] + u[i]);
+            z[i] = d(i) * r[i];
+            delta += r[i].dot(z[i]);
+        }
+        let beta = delta / old;
+        for i in 0..n {
+            c[i] = z[i] + beta * c[i];
+        }
+        it += 1;
+    }
+    if !delta.is_finite() {
+        return Err(SolveError::NonFinite);
+    }
+    // e = (D̃ + U)⁻¹ x̂
+    upper_solve(a, fs, constrained, pinv, x, t);
+    for i in 0..n {
+        if !constrained[i] {
+            dv[i] += t[i];
+        }
+    }
+    Ok(SolveInfo {
+        iterations: it,
+        relative_residual: (delta / delta0).max(0.0).sqrt(),
+    })
+}
+
+/// [`solve_pcg_with`] with the block-Jacobi preconditioner.
 pub fn solve_pcg(
     a: &BlockMatrix,
     b: &[DVec3],
@@ -182,6 +409,43 @@ pub fn solve_pcg(
     settings: &CgSettings,
     ws: &mut CgWorkspace,
 ) -> Result<SolveInfo, SolveError> {
+    solve_pcg_with(
+        a,
+        b,
+        constrained,
+        dv,
+        settings,
+        Preconditioner::BlockJacobi,
+        ws,
+    )
+}
+
+/// Preconditioned CG with Baraff–Witkin filtering (1998, §5.3).
+///
+/// On entry `dv` holds the prescribed values on constrained rows (and a warm start elsewhere);
+/// on exit it holds the solution. `constrained[i]` marks rows whose `dv` is prescribed. The
+/// iteration stops when `‖r‖²_{P⁻¹} ≤ tol²·‖Sb‖²_{P⁻¹}` (`S` the filter). Reductions use a
+/// fixed chunking, so the result is bit-identical whatever the rayon thread count. Each
+/// iteration runs three row passes (product and `cᵀq`; updates, preconditioner and `rᵀs`;
+/// the new direction), each over the same fixed chunks; block symmetric Gauss–Seidel adds
+/// its serial sweeps.
+pub fn solve_pcg_with(
+    a: &BlockMatrix,
+    b: &[DVec3],
+    constrained: &[bool],
+    dv: &mut [DVec3],
+    settings: &CgSettings,
+    preconditioner: Preconditioner,
+    ws: &mut CgWorkspace,
+) -> Result<SolveInfo, SolveError> {
+    if let Preconditioner::BlockSsor(omega) = preconditioner {
+        let omega = if omega > 0.0 && omega < 2.0 {
+            omega
+        } else {
+            1.0
+        };
+        return solve_pcg_ssor(a, b, constrained, dv, settings, omega, ws);
+    }
     let n = a.pattern.n();
     if constrained.len() != n {
         return Err(SolveError::MaskLength {
@@ -193,6 +457,8 @@ pub fn solve_pcg(
         v.resize(n, DVec3::ZERO);
     }
     ws.pinv.resize(n, DMat3::ZERO);
+    ws.partial.resize(n.div_ceil(CHUNK), 0.0);
+    ws.free.update(&a.pattern, constrained);
     jacobi_setup(a, &mut ws.pinv);
     // δ0 = (Sb)ᵀ P⁻¹ (Sb)
     jacobi_apply(constrained, &ws.pinv, b, &mut ws.s);
@@ -228,13 +494,32 @@ pub fn solve_pcg(
         })
     };
     let eps2 = settings.tolerance * settings.tolerance;
+    let (cols, blocks) = (a.pattern.cols(), &a.blocks[..]);
+    let (fptr, fslots) = (&ws.free.ptr, &ws.free.slots);
+    let pinv = &ws.pinv;
     let mut it = 0;
     while delta > eps2 * delta0 && it < settings.max_iterations {
-        masked_mul(a, constrained, &ws.c, &mut ws.q);
+        // q = S·A·c and cᵀq
         let cq = {
-            let (c, q) = (&ws.c, &ws.q);
-            chunked_sum(n, &mut ws.partial, |lo, hi| {
-                (lo..hi).map(|i| c[i].dot(q[i])).sum()
+            let c = &ws.c;
+            chunked_rows(&mut ws.q, &mut ws.partial, |lo, qs| {
+                for (o, qi) in qs.iter_mut().enumerate() {
+                    let i = lo + o;
+                    *qi = if constrained[i] {
+                        DVec3::ZERO
+                    } else {
+                        let mut acc = DVec3::ZERO;
+                        for &k in &fslots[fptr[i] as usize..fptr[i + 1] as usize] {
+                            let k = k as usize;
+                            acc += blocks[k] * c[cols[k] as usize];
+                        }
+                        acc
+                    };
+                }
+                qs.iter()
+                    .enumerate()
+                    .map(|(o, qi)| c[lo + o].dot(*qi))
+                    .sum()
             })
         };
         if cq <= 0.0 || !cq.is_finite() {
@@ -244,18 +529,45 @@ pub fn solve_pcg(
             break;
         }
         let alpha = delta / cq;
-        {
-            let (c, q) = (&ws.c, &ws.q);
-            for_rows(dv, |i, x| *x += alpha * c[i]);
-            for_rows(&mut ws.r, |i, r| *r -= alpha * q[i]);
-        }
-        jacobi_apply(constrained, &ws.pinv, &ws.r, &mut ws.s);
+        // dv += α c, r −= α q, s = P⁻¹ r and rᵀs
         let old = delta;
         delta = {
-            let (r, s) = (&ws.r, &ws.s);
-            chunked_sum(n, &mut ws.partial, |lo, hi| {
-                (lo..hi).map(|i| r[i].dot(s[i])).sum()
-            })
+            let (c, q) = (&ws.c, &ws.q);
+            let (r, s) = (&mut ws.r, &mut ws.s);
+            let pass = |lo: usize, dvs: &mut [DVec3], rs: &mut [DVec3], ss: &mut [DVec3]| {
+                for (o, x) in dvs.iter_mut().enumerate() {
+                    *x += alpha * c[lo + o];
+                }
+                for (o, ri) in rs.iter_mut().enumerate() {
+                    *ri -= alpha * q[lo + o];
+                }
+                for (o, si) in ss.iter_mut().enumerate() {
+                    let i = lo + o;
+                    *si = if constrained[i] {
+                        DVec3::ZERO
+                    } else {
+                        pinv[i] * rs[o]
+                    };
+                }
+                rs.iter().zip(ss.iter()).map(|(ri, si)| ri.dot(*si)).sum()
+            };
+            if n >= PAR_MIN {
+                dv.par_chunks_mut(CHUNK)
+                    .zip(r.par_chunks_mut(CHUNK).zip(s.par_chunks_mut(CHUNK)))
+                    .zip(ws.partial.par_iter_mut())
+                    .enumerate()
+                    .for_each(|(ch, ((d, (r, s)), p))| *p = pass(ch * CHUNK, d, r, s));
+            } else {
+                for (ch, ((d, (r, s)), p)) in dv
+                    .chunks_mut(CHUNK)
+                    .zip(r.chunks_mut(CHUNK).zip(s.chunks_mut(CHUNK)))
+                    .zip(ws.partial.iter_mut())
+                    .enumerate()
+                {
+                    *p = pass(ch * CHUNK, d, r, s);
+                }
+            }
+            ws.partial.iter().sum()
         };
         let beta = delta / old;
         {
@@ -546,16 +858,28 @@ mod tests {
         ch.solve(&a, &b, &mut x2).expect("llt");
         let bn = b.iter().map(|v| v.length_squared()).sum::<f64>().sqrt();
         assert!(residual(&a, &b, &x2, &c) < 1e-10 * bn);
-        let mut x1 = z.clone();
-        let mut ws = CgWorkspace::default();
-        let info = solve_pcg(&a, &b, &c, &mut x1, &settings, &mut ws).expect("pcg");
-        let res = residual(&a, &b, &x1, &c);
-        assert!(res < 1e-10 * bn, "{info:?} {res}");
-        for i in 0..n {
-            assert!((x1[i] - x2[i]).length() < 1e-7 * (1.0 + x2[i].length()));
-            if c[i] {
-                assert_eq!(x1[i], z[i]);
-                assert_eq!(x2[i], z[i]);
+        for pre in [
+            Preconditioner::BlockJacobi,
+            Preconditioner::BlockSsor(1.0),
+            Preconditioner::BlockSsor(1.4),
+        ] {
+            // from zero and from a warm start
+            for warm in [0.0, 0.1] {
+                let mut x1: Vec<DVec3> = (0..n)
+                    .map(|i| if c[i] { z[i] } else { warm * DVec3::ONE })
+                    .collect();
+                let mut ws = CgWorkspace::default();
+                let info =
+                    solve_pcg_with(&a, &b, &c, &mut x1, &settings, pre, &mut ws).expect("pcg");
+                let res = residual(&a, &b, &x1, &c);
+                assert!(res < 1e-10 * bn, "{pre:?} {info:?} {res}");
+                for i in 0..n {
+                    assert!((x1[i] - x2[i]).length() < 1e-7 * (1.0 + x2[i].length()));
+                    if c[i] {
+                        assert_eq!(x1[i], z[i]);
+                        assert_eq!(x2[i], z[i]);
+                    }
+                }
             }
         }
     }

@@ -2,14 +2,14 @@
 //! constraint, and what coupling needs (skin surface, velocity changes, external forces).
 
 use crate::assembly::{Assembly, EdgeSpring, RowInputs, TetSpring};
-use crate::constraint::{ProjectionStats, project_volumes};
+use crate::constraint::{ProjectionStats, ProjectionWorkspace, project_volumes_with};
 use crate::error::SkinError;
 use crate::forces::tet_volume;
 use crate::layers::{TissueMesh, orient_positive};
 use crate::material::TissueMaterial;
 use glam::{DMat3, DVec3};
 use snug_numerics::implicit::{ImplicitSystem, LinearSolver};
-use snug_numerics::solve::CgSettings;
+use snug_numerics::solve::{CgSettings, Preconditioner};
 use snug_numerics::sparse::BlockPattern;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -88,12 +88,17 @@ pub struct SkinBody {
     /// Δv of the last step (the next CG warm start)
     dv: Vec<DVec3>,
     dx: Vec<DVec3>,
+    projection: ProjectionWorkspace,
     inner_target: Option<Vec<DVec3>>,
     time: f64,
     steps: u64,
 }
 
 const NONE: u32 = u32::MAX;
+
+/// Relaxation of the default block-SSOR preconditioner: 1.4 took the fewest CG iterations
+/// (over 1.0, 1.2, 1.6) on the bench's arm and torso (docs/benchmarks.md, "Skin step").
+pub const SSOR_OMEGA: f64 = 1.4;
 
 impl SkinBody {
     /// Builds the engine from a mesh and material (validated).
@@ -206,7 +211,7 @@ impl SkinBody {
                 k: tet_k[mesh.tet_layer[t] as usize] * tet_rest[t],
             })
             .collect();
-        let assembly = Assembly::new(&pattern, &local, edges, tets);
+        let assembly = Assembly::new(&pattern, &local, &constrained, edges, tets);
         // boundary faces of the active tet mesh, outward
         let mut faces: Vec<([u32; 3], [u32; 3])> = Vec::with_capacity(mesh.tets.len() * 4);
         for t in &mesh.tets {
@@ -268,7 +273,11 @@ impl SkinBody {
                 tolerance: 1e-5,
                 max_iterations: 300,
             }),
-            system: ImplicitSystem::new(pattern),
+            system: {
+                let mut s = ImplicitSystem::new(pattern);
+                s.set_preconditioner(Preconditioner::BlockSsor(SSOR_OMEGA));
+                s
+            },
             dofs,
             constrained,
             local_mass,
@@ -284,6 +293,7 @@ impl SkinBody {
             grad: vec![DVec3::ZERO; n],
             dv: vec![DVec3::ZERO; nd],
             dx: vec![DVec3::ZERO; n],
+            projection: ProjectionWorkspace::default(),
             inner_target: None,
             time: 0.0,
             steps: 0,
@@ -291,10 +301,17 @@ impl SkinBody {
         })
     }
 
-    /// Chooses the linear solver (default: block-Jacobi PCG, tolerance 1e-5, warm-started from
-    /// the previous step's Δv; faster than Cholesky here, see docs/benchmarks.md).
+    /// Chooses the linear solver (default: PCG, tolerance 1e-5, warm-started from the previous
+    /// step's Δv; faster than Cholesky here, see docs/benchmarks.md).
     pub fn set_linear_solver(&mut self, solver: LinearSolver) {
         self.solver = solver;
+    }
+
+    /// Chooses the preconditioner of the PCG solver (default block SSOR, `ω` =
+    /// [`SSOR_OMEGA`]: about a quarter of block Jacobi's iterations on the tissue systems,
+    /// docs/benchmarks.md).
+    pub fn set_preconditioner(&mut self, preconditioner: Preconditioner) {
+        self.system.set_preconditioner(preconditioner);
     }
 
     /// The material.
@@ -542,7 +559,8 @@ impl SkinBody {
         if !self.material.disable_volume_constraint {
             self.dx.fill(DVec3::ZERO);
             let r = self.material.volume_range;
-            stats.projection = project_volumes(
+            stats.projection = project_volumes_with(
+                &mut self.projection,
                 &mut self.x,
                 &self.inv_mass,
                 &self.mesh.tets,
