@@ -7,9 +7,10 @@ use crate::forces::{self, Hinge, Jacobian, Membrane, TriangleRest};
 use crate::garments::Placement;
 use crate::garments::{Garment, seam_gap};
 use crate::params::{Attachment, ClothParams, ClothStepStats, Motion};
+use crate::solver::ClothCholesky;
 use glam::{DMat3, DVec2, DVec3};
 use rayon::prelude::*;
-use snug_numerics::implicit::ImplicitSystem;
+use snug_numerics::implicit::{ImplicitSystem, LinearSolver};
 use snug_numerics::solve::SolveError;
 use snug_numerics::sparse::BlockPattern;
 use std::collections::HashMap;
@@ -64,6 +65,8 @@ pub struct Cloth {
     vert_ptr: Vec<u32>,
     vert_src: Vec<u32>,
     dv: Vec<DVec3>,
+    /// The cloth's own sparse Cholesky (used when `params.solver` is `Cholesky`).
+    cholesky: Option<ClothCholesky>,
 }
 
 /// Builds a [`Cloth`] from a [`Garment`], a [`Fabric`] and [`ClothParams`].
@@ -411,6 +414,7 @@ impl Cloth {
             vert_ptr,
             vert_src,
             dv: vec![DVec3::ZERO; n],
+            cholesky: None,
         })
     }
 
@@ -624,6 +628,27 @@ impl Cloth {
         }
     }
 
+    /// Solves the assembled system with [`ClothCholesky`] (analysed on first use and whenever
+    /// the constrained set changes).
+    fn solve_cholesky(&mut self) -> Result<snug_numerics::solve::SolveInfo, SolveError> {
+        let pattern = self.system.pattern();
+        let fresh = match &self.cholesky {
+            Some(c) => !c.matches(pattern, &self.constrained),
+            None => true,
+        };
+        if fresh {
+            self.cholesky = Some(ClothCholesky::new(
+                pattern.clone(),
+                &self.constrained,
+                &self.x,
+            )?);
+        }
+        match self.cholesky.as_mut() {
+            Some(c) => c.solve(&self.system.matrix, &self.system.rhs, &mut self.dv),
+            None => Err(SolveError::NonFinite),
+        }
+    }
+
     /// Advances by one implicit-Euler step of `dt` seconds (Baraff–Witkin 1998).
     ///
     /// Does not allocate after the first step. On error the state is left unchanged.
@@ -743,21 +768,24 @@ impl Cloth {
             }
         }
         let time = self.time;
-        let info = self
-            .system
-            .solve(&self.params.solver, &self.constrained, &mut self.dv)
-            .map_err(|source| match source {
-                SolveError::NonFinite => ClothError::Blowup {
-                    vertex: self
-                        .system
-                        .rhs
-                        .iter()
-                        .position(|r| !r.is_finite())
-                        .unwrap_or(0),
-                    time,
-                },
-                source => ClothError::Solver { time, source },
-            })?;
+        let info = if self.params.solver == LinearSolver::Cholesky {
+            self.solve_cholesky()
+        } else {
+            self.system
+                .solve(&self.params.solver, &self.constrained, &mut self.dv)
+        };
+        let info = info.map_err(|source| match source {
+            SolveError::NonFinite => ClothError::Blowup {
+                vertex: self
+                    .system
+                    .rhs
+                    .iter()
+                    .position(|r| !r.is_finite())
+                    .unwrap_or(0),
+                time,
+            },
+            source => ClothError::Solver { time, source },
+        })?;
         // 4. Check, then commit.
         for i in 0..self.x.len() {
             let v1 = self.v[i] + self.dv[i];
@@ -848,5 +876,66 @@ mod tests {
                 f_el[i]
             );
         }
+    }
+
+    /// The cloth's Cholesky (mixed precision and its f64 fallback) solves the assembled system
+    /// like `snug_numerics`' Cholesky, with pins, a seam and a stiff fabric; its analysis picks
+    /// the ordering with fewer flops.
+    #[test]
+    fn cloth_cholesky_matches_numerics_cholesky() {
+        use snug_numerics::solve::CholeskySolver;
+        let size = garments::TubeSize {
+            top_circumference: 0.5,
+            bottom_circumference: 0.6,
+            length: 0.25,
+        };
+        let g = garments::tube(size, 0.02, Placement::default()).expect("tube");
+        let fabric = Fabric::preset("denim").expect("denim");
+        let mut cloth = ClothBuilder::new(g, fabric)
+            .pin_suggested()
+            .build()
+            .expect("build");
+        for _ in 0..5 {
+            cloth.step(1.0 / 60.0).expect("step");
+        }
+        let (a, b) = (&cloth.system.matrix, &cloth.system.rhs);
+        let c = &cloth.constrained;
+        let n = cloth.x.len();
+        let start: Vec<DVec3> = (0..n)
+            .map(|i| {
+                if c[i] {
+                    DVec3::new(0.01, -0.02, 0.005)
+                } else {
+                    DVec3::ZERO
+                }
+            })
+            .collect();
+        let mut reference = start.clone();
+        CholeskySolver::new(a.pattern.clone(), c)
+            .expect("analysis")
+            .solve(a, b, &mut reference)
+            .expect("solve");
+        let mut ours = ClothCholesky::new(a.pattern.clone(), c, &cloth.x).expect("analysis");
+        let scale = reference.iter().map(|v| v.length()).fold(0.0, f64::max);
+        let mut mixed = start.clone();
+        let info = ours
+            .solve_mixed(a, b, &mut mixed)
+            .expect("solve")
+            .expect("converged");
+        assert!(
+            info.iterations > 0 && info.relative_residual <= 1e-10,
+            "{info:?}"
+        );
+        let mut direct = start.clone();
+        ours.solve_direct(a, b, &mut direct).expect("solve");
+        for i in 0..n {
+            assert!((mixed[i] - reference[i]).length() <= 1e-8 * scale, "{i}");
+            assert!((direct[i] - reference[i]).length() <= 1e-10 * scale, "{i}");
+            if c[i] {
+                assert_eq!(mixed[i], start[i]);
+                assert_eq!(direct[i], start[i]);
+            }
+        }
+        assert!(ours.factor_len() > 0);
     }
 }

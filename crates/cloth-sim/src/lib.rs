@@ -46,6 +46,7 @@ pub mod fabric;
 pub mod forces;
 pub mod garments;
 mod params;
+mod solver;
 
 pub use cloth::{Cloth, ClothBuilder};
 pub use error::ClothError;
