@@ -491,20 +491,35 @@ impl Cloth {
     /// `|w_v| − 1`, `|w_u| − 1` and `w_u·w_v` (≈ the shear angle in radians for small strain).
     #[must_use]
     pub fn triangle_strains(&self) -> Vec<[f64; 3]> {
+        let mut out = Vec::new();
+        self.triangle_strains_into(&mut out);
+        out
+    }
+
+    /// [`Cloth::triangle_strains`] into `out` (cleared first; no allocation once `out` has the
+    /// capacity).
+    pub fn triangle_strains_into(&self, out: &mut Vec<[f64; 3]>) {
         let s = self.rest_scale();
-        self.triangles
-            .iter()
-            .zip(&self.rest)
-            .map(|(t, r)| r.strain(&t.map(|i| self.x[i as usize]), s))
-            .collect()
+        out.clear();
+        out.extend(
+            self.triangles
+                .iter()
+                .zip(&self.rest)
+                .map(|(t, r)| r.strain(&t.map(|i| self.x[i as usize]), s)),
+        );
     }
 
     /// The largest stretch strain (warp or weft, positive = elongation) over all triangles.
     #[must_use]
     pub fn max_strain(&self) -> f64 {
-        self.triangle_strains()
+        let s = self.rest_scale();
+        self.triangles
             .iter()
-            .map(|s| s[0].max(s[1]))
+            .zip(&self.rest)
+            .map(|(t, r)| {
+                let e = r.strain(&t.map(|i| self.x[i as usize]), s);
+                e[0].max(e[1])
+            })
             .fold(f64::NEG_INFINITY, f64::max)
     }
 
@@ -532,12 +547,22 @@ impl Cloth {
     }
 
     /// Internal (elastic, damping and seam) forces at the current state, N. Excludes gravity,
-    /// drag and constraints. For diagnostics and tests; allocates.
+    /// drag and constraints. For diagnostics and tests; allocates (see
+    /// [`Cloth::internal_forces_into`]).
     #[must_use]
     pub fn internal_forces(&self) -> Vec<DVec3> {
+        let mut f = Vec::new();
+        self.internal_forces_into(&mut f);
+        f
+    }
+
+    /// [`Cloth::internal_forces`] into `f` (resized to one entry per vertex; no allocation once
+    /// `f` has the capacity).
+    pub fn internal_forces_into(&self, f: &mut Vec<DVec3>) {
         let s = self.rest_scale();
         let m = self.membrane();
-        let mut f = vec![DVec3::ZERO; self.x.len()];
+        f.clear();
+        f.resize(self.x.len(), DVec3::ZERO);
         for (t, r) in self.triangles.iter().zip(&self.rest) {
             let xs = t.map(|i| self.x[i as usize]);
             let vs = t.map(|i| self.v[i as usize]);
@@ -567,7 +592,6 @@ impl Cloth {
             f[a] += e.force[0];
             f[b] += e.force[1];
         }
-        f
     }
 
     /// Elastic energy (stretch, shear, bending, seams) at the current state, J.

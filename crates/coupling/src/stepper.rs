@@ -22,7 +22,7 @@ use cloth_sim::Cloth;
 use crossbeam_channel::{Receiver, Sender, unbounded};
 use glam::{DMat3, DVec3};
 use skin_sim::SkinBody;
-use snug_numerics::mesh::vertex_normals;
+use snug_numerics::mesh::vertex_normals_into;
 use std::thread::JoinHandle;
 use std::time::Instant;
 
@@ -500,6 +500,10 @@ fn cloth_worker(
     let triangles = cloth.triangles.clone();
     let mut cloth_k = vec![0.0; cloth.x.len()];
     let mut cloth_load = vec![0.0; cloth.x.len()];
+    // Per-exchange buffers, kept so the cloth thread does not allocate per step.
+    let mut force = Vec::with_capacity(cloth.x.len());
+    let mut cloth_normals = Vec::with_capacity(cloth.x.len());
+    let mut strains = Vec::with_capacity(triangles.len());
     while let Ok(cmd) = rx.recv() {
         match cmd {
             ClothCmd::Step(dt) => {
@@ -540,12 +544,13 @@ fn cloth_worker(
                 );
                 let mut stats = stats;
                 let g = cloth.params().gravity;
-                let mut force = cloth.internal_forces();
+                cloth.internal_forces_into(&mut force);
                 for (f, m) in force.iter_mut().zip(&cloth.mass) {
                     *f += *m * g;
                 }
-                let cloth_normals = vertex_normals(&cloth.x, &triangles);
-                cloth_normal_stiffness(&cloth, &triangles, &mut cloth_k);
+                vertex_normals_into(&cloth.x, &triangles, &mut cloth_normals);
+                cloth.triangle_strains_into(&mut strains);
+                cloth_normal_stiffness(&cloth, &triangles, &strains, &mut cloth_k);
                 contact_reactions(
                     &mut stats,
                     &force,
@@ -579,10 +584,15 @@ fn cloth_worker(
 /// The garment's normal stiffness at each vertex, `K = 4·T` (a node of a membrane under
 /// tension `T` per unit width, pushed out of plane, is pulled back by `4·T·δ` on a square
 /// grid), with `T = k·max(ε, 1 %)` from the largest warp/weft strain of its triangles.
-fn cloth_normal_stiffness(cloth: &Cloth, triangles: &[[u32; 3]], out: &mut [f64]) {
+fn cloth_normal_stiffness(
+    cloth: &Cloth,
+    triangles: &[[u32; 3]],
+    strains: &[[f64; 3]],
+    out: &mut [f64],
+) {
     let f = cloth.fabric();
     out.fill(0.0);
-    for (t, s) in triangles.iter().zip(cloth.triangle_strains()) {
+    for (t, s) in triangles.iter().zip(strains) {
         let tension = (f.stretch_warp * s[0].max(0.01)).max(f.stretch_weft * s[1].max(0.01));
         for &i in t {
             let k = &mut out[i as usize];

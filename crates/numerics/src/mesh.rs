@@ -88,7 +88,16 @@ impl TriMesh {
 /// Area-weighted unit vertex normals of a triangle soup over `positions`.
 #[must_use]
 pub fn vertex_normals(positions: &[DVec3], triangles: &[[u32; 3]]) -> Vec<DVec3> {
-    let mut n = vec![DVec3::ZERO; positions.len()];
+    let mut n = Vec::new();
+    vertex_normals_into(positions, triangles, &mut n);
+    n
+}
+
+/// [`vertex_normals`] into `n` (resized to one entry per position; no allocation once `n`
+/// has the capacity).
+pub fn vertex_normals_into(positions: &[DVec3], triangles: &[[u32; 3]], n: &mut Vec<DVec3>) {
+    n.clear();
+    n.resize(positions.len(), DVec3::ZERO);
     for t in triangles {
         let [a, b, c] = t.map(|i| positions[i as usize]);
         let fn_ = (b - a).cross(c - a);
@@ -96,10 +105,9 @@ pub fn vertex_normals(positions: &[DVec3], triangles: &[[u32; 3]]) -> Vec<DVec3>
             n[i as usize] += fn_;
         }
     }
-    for v in &mut n {
+    for v in n.iter_mut() {
         *v = v.normalize_or_zero();
     }
-    n
 }
 
 /// Reads an OBJ file's vertices and faces.
