@@ -706,15 +706,7 @@ impl Cloth {
                 .for_each(|((rhs, blocks), (rest, t))| {
                     let xs = t.map(|i| x[i as usize]);
                     let vs = t.map(|i| v[i as usize]);
-                    let e = forces::membrane(rest, &mem, s, &xs, &vs, Jacobian::Definite);
-                    for i in 0..3 {
-                        let mut r = h * e.force[i];
-                        for j in 0..3 {
-                            r += (h * h) * (e.dfdx[i][j] * vs[j]);
-                            blocks[3 * i + j] = -(h * h) * e.dfdx[i][j] - h * e.dfdv[i][j];
-                        }
-                        rhs[i] = r;
-                    }
+                    (*rhs, *blocks) = forces::membrane_step(rest, &mem, s, &xs, &vs, h);
                 });
         }
         // 2. Deterministic gather into the system (each output summed by one task in a fixed

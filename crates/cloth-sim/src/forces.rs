@@ -239,6 +239,86 @@ pub fn membrane(
     out
 }
 
+/// One triangle's membrane contribution to an implicit-Euler step of size `h`, with the
+/// [`Jacobian::Definite`] position Jacobian: the right-hand side `h·fᵢ + h²·Σⱼ Kᵢⱼ·vⱼ` of each
+/// corner and the nine blocks `−(h²·Kᵢⱼ + h·Dᵢⱼ)`, row-major (`blocks[3i + j]`).
+///
+/// The same quantities as assembling [`membrane`]'s output, computed from the structure of the
+/// Jacobians (a stretch condition's blocks are `αᵢαⱼ` times one symmetric 3×3 matrix, the
+/// shear's are `gᵢgⱼᵀ`, and `blocks[3j + i] = blocks[3i + j]ᵀ`) instead of per block; equal
+/// up to rounding (checked by a test).
+#[must_use]
+pub fn membrane_step(
+    rest: &TriangleRest,
+    m: &Membrane,
+    s: f64,
+    x: &[DVec3; 3],
+    v: &[DVec3; 3],
+    h: f64,
+) -> ([DVec3; 3], [DMat3; 9]) {
+    let inv = 1.0 / s;
+    let area = rest.area * s * s;
+    let al = rest.alpha.map(|a| a * inv);
+    let be = rest.beta.map(|b| b * inv);
+    let wu = al[0] * x[0] + al[1] * x[1] + al[2] * x[2];
+    let wv = be[0] * x[0] + be[1] * x[1] + be[2] * x[2];
+    let h2 = h * h;
+    let mut rhs = [DVec3::ZERO; 3];
+    // Per stretch condition: blocks αᵢαⱼ·S, rhs h·fᵢ + h²·αᵢ·(K·ẇ).
+    let mut stretch = [DMat3::ZERO; 2];
+    for (q, (w, co, k, kd)) in [(wu, &al, m.k_weft, m.d_weft), (wv, &be, m.k_warp, m.d_warp)]
+        .into_iter()
+        .enumerate()
+    {
+        let len = w.length();
+        if len <= 1e-300 {
+            continue;
+        }
+        let n = w / len;
+        let c = len - 1.0;
+        let (k, kd) = (k * area, kd * area);
+        let wdot = co[0] * v[0] + co[1] * v[1] + co[2] * v[2];
+        let cdot = n.dot(wdot);
+        let nn = outer(n, n);
+        // −K / (αᵢαⱼ): k·n nᵀ, plus the curvature k·c·(I − n nᵀ)/|w| under tension.
+        let mut kn = k * nn;
+        if c > 0.0 {
+            kn += (DMat3::IDENTITY - nn) * (k * c / len);
+        }
+        let kw = kn * wdot;
+        let sf = k * c + kd * cdot;
+        for i in 0..3 {
+            rhs[i] -= co[i] * (h * sf * n + h2 * kw);
+        }
+        stretch[q] = h2 * kn + (h * kd) * nn;
+    }
+    // Shear (Gauss–Newton): gᵢ = αᵢ·w_v + βᵢ·w_u, blocks (h²k + h·k_d)·gᵢgⱼᵀ.
+    let c = wu.dot(wv);
+    let g = [
+        al[0] * wv + be[0] * wu,
+        al[1] * wv + be[1] * wu,
+        al[2] * wv + be[2] * wu,
+    ];
+    let (k, kd) = (m.k_shear * area, m.d_shear * area);
+    let cdot = g[0].dot(v[0]) + g[1].dot(v[1]) + g[2].dot(v[2]);
+    let sf = h * (k * c + kd * cdot) + h2 * k * cdot;
+    for i in 0..3 {
+        rhs[i] -= sf * g[i];
+    }
+    let ks = h2 * k + h * kd;
+    let mut blocks = [DMat3::ZERO; 9];
+    for i in 0..3 {
+        for j in i..3 {
+            let b = (al[i] * al[j]) * stretch[0]
+                + (be[i] * be[j]) * stretch[1]
+                + outer(ks * g[i], g[j]);
+            blocks[3 * i + j] = b;
+            blocks[3 * j + i] = b.transpose();
+        }
+    }
+    (rhs, blocks)
+}
+
 /// Rest data of one bending hinge.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hinge {
@@ -438,6 +518,53 @@ mod tests {
             DVec3::new(-0.4, 0.05, 0.2),
             DVec3::new(0.0, 0.3, -0.1),
         ]
+    }
+
+    fn max_abs(m: &DMat3) -> f64 {
+        m.to_cols_array().iter().fold(0.0, |a, x| a.max(x.abs()))
+    }
+
+    #[test]
+    fn membrane_step_matches_assembled_membrane() {
+        let uv = [
+            DVec2::new(0.0, 0.0),
+            DVec2::new(0.02, 0.0),
+            DVec2::new(0.004, 0.018),
+        ];
+        let rest = TriangleRest::new(uv).expect("valid");
+        let base = [
+            DVec3::new(0.1, 0.2, 0.0),
+            DVec3::new(0.12, 0.2, 0.0),
+            DVec3::new(0.104, 0.218, 0.0),
+        ];
+        let h = 1.0 / 60.0;
+        // Stretched, compressed, sheared and tilted configurations, two pattern scales.
+        for (stretch, tilt, s) in [(1.03, 0.0, 1.0), (0.97, 0.004, 1.0), (1.01, -0.003, 1.2)] {
+            let mut x = base.map(|p| (p - base[0]) * stretch + base[0]);
+            x[1].z += tilt;
+            x[2].x += 0.002;
+            let v = vel3();
+            let e = membrane(&rest, &mem(), s, &x, &v, Jacobian::Definite);
+            let (rhs, blocks) = membrane_step(&rest, &mem(), s, &x, &v, h);
+            let mut scale = 0.0f64;
+            for i in 0..3 {
+                for j in 0..3 {
+                    let b = -(h * h) * e.dfdx[i][j] - h * e.dfdv[i][j];
+                    scale = scale.max(max_abs(&b));
+                }
+            }
+            for i in 0..3 {
+                let mut r = h * e.force[i];
+                for j in 0..3 {
+                    r += (h * h) * (e.dfdx[i][j] * v[j]);
+                    let b = -(h * h) * e.dfdx[i][j] - h * e.dfdv[i][j];
+                    let d = max_abs(&(b - blocks[3 * i + j]));
+                    assert!(d <= 1e-12 * scale, "block {i}{j}: {d:e} of {scale:e}");
+                }
+                let d = (r - rhs[i]).length();
+                assert!(d <= 1e-12 * r.length().max(1e-300), "rhs {i}: {d:e}");
+            }
+        }
     }
 
     #[test]
