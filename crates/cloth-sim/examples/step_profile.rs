@@ -1,0 +1,58 @@
+//! Times `Cloth::step` on the skirt of `benches/cloth_step.rs`, for profiling (e.g. under
+//! `perf record`): `cargo run --release -p cloth-sim --example step_profile -- [RESOLUTION]
+//! [cg|cholesky] [STEPS]` (defaults: 0.0165 m ≈ 2,176 vertices, Cholesky, 200 steps; 0.0074 m
+//! gives the 10,350-vertex skirt).
+
+use cloth_sim::garments::{self, Placement, TubeSize};
+use cloth_sim::{CgSettings, ClothBuilder, ClothParams, Fabric, LinearSolver};
+use std::time::Instant;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let res: f64 = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(0.0165);
+    let solver = match args.get(2).map(String::as_str) {
+        Some("cg") => LinearSolver::Cg(CgSettings {
+            tolerance: 1e-4,
+            max_iterations: 200,
+        }),
+        _ => LinearSolver::Cholesky,
+    };
+    let steps: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(200);
+    let size = TubeSize {
+        top_circumference: 0.9,
+        bottom_circumference: 1.1,
+        length: 0.5,
+    };
+    let g = garments::tube(size, res, Placement::default()).expect("tube");
+    let params = ClothParams {
+        solver,
+        air_drag: 1.0,
+        ..Default::default()
+    };
+    let mut c = ClothBuilder::new(g, Fabric::preset("cotton").expect("cotton"))
+        .params(params)
+        .pin_suggested()
+        .build()
+        .expect("build");
+    let mut times = Vec::with_capacity(steps);
+    let mut its = 0;
+    for _ in 0..steps {
+        let t = Instant::now();
+        let s = c.step(1.0 / 60.0).expect("step");
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+        its += s.iterations;
+    }
+    let n = times.len() as f64;
+    let mean = times.iter().sum::<f64>() / n;
+    let mut sorted = times.clone();
+    sorted.sort_by(f64::total_cmp);
+    println!(
+        "{} vertices: mean {mean:.3} ms, median {:.3} ms, first {:.3} ms, mean it {:.1}, KE {:.3e}, max strain {:.3e}",
+        c.vertex_count(),
+        sorted[sorted.len() / 2],
+        times[0],
+        its as f64 / n,
+        c.kinetic_energy(),
+        c.max_strain()
+    );
+}
