@@ -23,9 +23,10 @@
 //! buffers, then gathers them into the shared implicit system in a fixed order (results are
 //! bit-identical for any thread count), adds the precomputed linear forces (bending, seams,
 //! drag), and solves `(M − h·∂f/∂v − h²·∂f/∂x)·Δv = h·(f + h·∂f/∂x·v)` with
-//! [`snug_numerics`]' sparse Cholesky (default, exact) or warm-started block-Jacobi CG (faster on
-//! very large soft garments, but unconverged on stiff fabrics). Indefinite Jacobian parts are
-//! clamped (see [`forces`]) so the system is SPD.
+//! sparse Cholesky (default: faer's supernodal factor of each step's matrix, in single precision
+//! refined by CG to a relative residual of 1e-10 in double, with a double-precision fallback) or
+//! [`snug_numerics`]' warm-started block-Jacobi CG (unconverged on stiff fabrics). Indefinite
+//! Jacobian parts are clamped (see [`forces`]) so the system is SPD.
 //!
 //! ```
 //! use cloth_sim::{ClothBuilder, ClothParams, Fabric, garments};

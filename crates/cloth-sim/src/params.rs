@@ -82,7 +82,8 @@ pub struct ClothParams {
     pub damping: Damping,
     /// Linear air drag `f = −c·A·v` per vertex (`A` its lumped area), N·s/m³. Default `0`.
     pub air_drag: f64,
-    /// Linear solver. Default `Cholesky` (faer, supernodal; exact). Block-Jacobi CG
+    /// Linear solver. Default `Cholesky` (faer, supernodal; each step's own factor, f32 refined
+    /// to a relative residual of 1e-10, f64 fallback). Block-Jacobi CG
     /// (`Cg(..)`, warm-started) is faster on very large garments but hits its iteration cap
     /// without converging on stiff fabrics (relative residual 2e-3–3e-2 on cotton at
     /// dt = 1/60, docs/benchmarks.md), and unconverged warm starts let a shrinking garment
