@@ -7,9 +7,10 @@ use crate::forces::{self, Hinge, Jacobian, Membrane, TriangleRest};
 use crate::garments::Placement;
 use crate::garments::{Garment, seam_gap};
 use crate::params::{Attachment, ClothParams, ClothStepStats, Motion};
+use crate::solver::ClothCholesky;
 use glam::{DMat3, DVec2, DVec3};
 use rayon::prelude::*;
-use snug_numerics::implicit::{DirectionConstraint, ImplicitSystem};
+use snug_numerics::implicit::{DirectionConstraint, ImplicitSystem, LinearSolver};
 use snug_numerics::solve::SolveError;
 use snug_numerics::sparse::BlockPattern;
 use std::collections::HashMap;
@@ -64,6 +65,8 @@ pub struct Cloth {
     vert_ptr: Vec<u32>,
     vert_src: Vec<u32>,
     dv: Vec<DVec3>,
+    /// The cloth's own sparse Cholesky (used when `params.solver` is `Cholesky`).
+    cholesky: Option<ClothCholesky>,
     /// Contact holds for the next step only (see [`Cloth::set_contact_constraints`]).
     contacts: Vec<DirectionConstraint>,
     /// Forces of the last step's holds.
@@ -428,6 +431,7 @@ impl Cloth {
             vert_ptr,
             vert_src,
             dv: vec![DVec3::ZERO; n],
+            cholesky: None,
             contacts: Vec::new(),
             contact_forces: Vec::new(),
         })
@@ -506,20 +510,35 @@ impl Cloth {
     /// `|w_v| − 1`, `|w_u| − 1` and `w_u·w_v` (≈ the shear angle in radians for small strain).
     #[must_use]
     pub fn triangle_strains(&self) -> Vec<[f64; 3]> {
+        let mut out = Vec::new();
+        self.triangle_strains_into(&mut out);
+        out
+    }
+
+    /// [`Cloth::triangle_strains`] into `out` (cleared first; no allocation once `out` has the
+    /// capacity).
+    pub fn triangle_strains_into(&self, out: &mut Vec<[f64; 3]>) {
         let s = self.rest_scale();
-        self.triangles
-            .iter()
-            .zip(&self.rest)
-            .map(|(t, r)| r.strain(&t.map(|i| self.x[i as usize]), s))
-            .collect()
+        out.clear();
+        out.extend(
+            self.triangles
+                .iter()
+                .zip(&self.rest)
+                .map(|(t, r)| r.strain(&t.map(|i| self.x[i as usize]), s)),
+        );
     }
 
     /// The largest stretch strain (warp or weft, positive = elongation) over all triangles.
     #[must_use]
     pub fn max_strain(&self) -> f64 {
-        self.triangle_strains()
+        let s = self.rest_scale();
+        self.triangles
             .iter()
-            .map(|s| s[0].max(s[1]))
+            .zip(&self.rest)
+            .map(|(t, r)| {
+                let e = r.strain(&t.map(|i| self.x[i as usize]), s);
+                e[0].max(e[1])
+            })
             .fold(f64::NEG_INFINITY, f64::max)
     }
 
@@ -547,12 +566,22 @@ impl Cloth {
     }
 
     /// Internal (elastic, damping and seam) forces at the current state, N. Excludes gravity,
-    /// drag and constraints. For diagnostics and tests; allocates.
+    /// drag and constraints. For diagnostics and tests; allocates (see
+    /// [`Cloth::internal_forces_into`]).
     #[must_use]
     pub fn internal_forces(&self) -> Vec<DVec3> {
+        let mut f = Vec::new();
+        self.internal_forces_into(&mut f);
+        f
+    }
+
+    /// [`Cloth::internal_forces`] into `f` (resized to one entry per vertex; no allocation once
+    /// `f` has the capacity).
+    pub fn internal_forces_into(&self, f: &mut Vec<DVec3>) {
         let s = self.rest_scale();
         let m = self.membrane();
-        let mut f = vec![DVec3::ZERO; self.x.len()];
+        f.clear();
+        f.resize(self.x.len(), DVec3::ZERO);
         for (t, r) in self.triangles.iter().zip(&self.rest) {
             let xs = t.map(|i| self.x[i as usize]);
             let vs = t.map(|i| self.v[i as usize]);
@@ -582,7 +611,6 @@ impl Cloth {
             f[a] += e.force[0];
             f[b] += e.force[1];
         }
-        f
     }
 
     /// Elastic energy (stretch, shear, bending, seams) at the current state, J.
@@ -676,6 +704,27 @@ impl Cloth {
         }
     }
 
+    /// Solves the assembled system with [`ClothCholesky`] (analysed on first use and whenever
+    /// the constrained set changes).
+    fn solve_cholesky(&mut self) -> Result<snug_numerics::solve::SolveInfo, SolveError> {
+        let pattern = self.system.pattern();
+        let fresh = match &self.cholesky {
+            Some(c) => !c.matches(pattern, &self.constrained),
+            None => true,
+        };
+        if fresh {
+            self.cholesky = Some(ClothCholesky::new(
+                pattern.clone(),
+                &self.constrained,
+                &self.x,
+            )?);
+        }
+        match self.cholesky.as_mut() {
+            Some(c) => c.solve(&self.system.matrix, &self.system.rhs, &mut self.dv),
+            None => Err(SolveError::NonFinite),
+        }
+    }
+
     /// Advances by one implicit-Euler step of `dt` seconds (Baraff–Witkin 1998).
     ///
     /// Does not allocate after the first step. On error the state is left unchanged.
@@ -709,15 +758,7 @@ impl Cloth {
                 .for_each(|((rhs, blocks), (rest, t))| {
                     let xs = t.map(|i| x[i as usize]);
                     let vs = t.map(|i| v[i as usize]);
-                    let e = forces::membrane(rest, &mem, s, &xs, &vs, Jacobian::Definite);
-                    for i in 0..3 {
-                        let mut r = h * e.force[i];
-                        for j in 0..3 {
-                            r += (h * h) * (e.dfdx[i][j] * vs[j]);
-                            blocks[3 * i + j] = -(h * h) * e.dfdx[i][j] - h * e.dfdv[i][j];
-                        }
-                        rhs[i] = r;
-                    }
+                    (*rhs, *blocks) = forces::membrane_step(rest, &mem, s, &xs, &vs, h);
                 });
         }
         // 2. Deterministic gather into the system (each output summed by one task in a fixed
@@ -797,21 +838,24 @@ impl Cloth {
         let time = self.time;
         self.system.apply_direction_constraints(&self.contacts);
         self.contacts.clear();
-        let info = self
-            .system
-            .solve(&self.params.solver, &self.constrained, &mut self.dv)
-            .map_err(|source| match source {
-                SolveError::NonFinite => ClothError::Blowup {
-                    vertex: self
-                        .system
-                        .rhs
-                        .iter()
-                        .position(|r| !r.is_finite())
-                        .unwrap_or(0),
-                    time,
-                },
-                source => ClothError::Solver { time, source },
-            })?;
+        let info = if self.params.solver == LinearSolver::Cholesky {
+            self.solve_cholesky()
+        } else {
+            self.system
+                .solve(&self.params.solver, &self.constrained, &mut self.dv)
+        };
+        let info = info.map_err(|source| match source {
+            SolveError::NonFinite => ClothError::Blowup {
+                vertex: self
+                    .system
+                    .rhs
+                    .iter()
+                    .position(|r| !r.is_finite())
+                    .unwrap_or(0),
+                time,
+            },
+            source => ClothError::Solver { time, source },
+        })?;
         self.system.finish_direction_constraints(&mut self.dv);
         self.contact_forces.clear();
         self.system
@@ -906,5 +950,66 @@ mod tests {
                 f_el[i]
             );
         }
+    }
+
+    /// The cloth's Cholesky (mixed precision and its f64 fallback) solves the assembled system
+    /// like `snug_numerics`' Cholesky, with pins, a seam and a stiff fabric; its analysis picks
+    /// the ordering with fewer flops.
+    #[test]
+    fn cloth_cholesky_matches_numerics_cholesky() {
+        use snug_numerics::solve::CholeskySolver;
+        let size = garments::TubeSize {
+            top_circumference: 0.5,
+            bottom_circumference: 0.6,
+            length: 0.25,
+        };
+        let g = garments::tube(size, 0.02, Placement::default()).expect("tube");
+        let fabric = Fabric::preset("denim").expect("denim");
+        let mut cloth = ClothBuilder::new(g, fabric)
+            .pin_suggested()
+            .build()
+            .expect("build");
+        for _ in 0..5 {
+            cloth.step(1.0 / 60.0).expect("step");
+        }
+        let (a, b) = (&cloth.system.matrix, &cloth.system.rhs);
+        let c = &cloth.constrained;
+        let n = cloth.x.len();
+        let start: Vec<DVec3> = (0..n)
+            .map(|i| {
+                if c[i] {
+                    DVec3::new(0.01, -0.02, 0.005)
+                } else {
+                    DVec3::ZERO
+                }
+            })
+            .collect();
+        let mut reference = start.clone();
+        CholeskySolver::new(a.pattern.clone(), c)
+            .expect("analysis")
+            .solve(a, b, &mut reference)
+            .expect("solve");
+        let mut ours = ClothCholesky::new(a.pattern.clone(), c, &cloth.x).expect("analysis");
+        let scale = reference.iter().map(|v| v.length()).fold(0.0, f64::max);
+        let mut mixed = start.clone();
+        let info = ours
+            .solve_mixed(a, b, &mut mixed)
+            .expect("solve")
+            .expect("converged");
+        assert!(
+            info.iterations > 0 && info.relative_residual <= 1e-10,
+            "{info:?}"
+        );
+        let mut direct = start.clone();
+        ours.solve_direct(a, b, &mut direct).expect("solve");
+        for i in 0..n {
+            assert!((mixed[i] - reference[i]).length() <= 1e-8 * scale, "{i}");
+            assert!((direct[i] - reference[i]).length() <= 1e-10 * scale, "{i}");
+            if c[i] {
+                assert_eq!(mixed[i], start[i]);
+                assert_eq!(direct[i], start[i]);
+            }
+        }
+        assert!(ours.factor_len() > 0);
     }
 }
