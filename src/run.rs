@@ -121,6 +121,11 @@ pub struct GarmentReport {
 pub struct SkinReport {
     pub max_indentation_m: f64,
     pub max_bulge_m: f64,
+    /// Mean displacement from rest of the skin vertices inside the scene's `probe` region, m
+    /// (e.g. the breasts under a bra: its y component is the lift).
+    pub probe_mean_displacement_m: Option<[f64; 3]>,
+    /// Skin vertices inside the probe region.
+    pub probe_vertices: usize,
 }
 
 /// Builds the soft-tissue body of a scene.
@@ -694,9 +699,25 @@ pub fn run(
     let disp: Vec<f64> = (0..skin_now.len())
         .map(|i| (skin_now[i] - skin_rest[i]).dot(rest_normals[i]))
         .collect();
+    let (probe_mean, probe_n) = match &scene.probe {
+        Some(region) => {
+            let region = region.prepared();
+            let inside: Vec<usize> = (0..skin_now.len())
+                .filter(|&i| region.contains(skin_rest[i], &[i as u32; 3]))
+                .collect();
+            let sum: DVec3 = inside.iter().map(|&i| skin_now[i] - skin_rest[i]).sum();
+            (
+                (!inside.is_empty()).then(|| (sum / inside.len() as f64).to_array()),
+                inside.len(),
+            )
+        }
+        None => (None, 0),
+    };
     report.skin = SkinReport {
         max_indentation_m: disp.iter().copied().fold(0.0, |m: f64, d| m.max(-d)),
         max_bulge_m: disp.iter().copied().fold(0.0, f64::max),
+        probe_mean_displacement_m: probe_mean,
+        probe_vertices: probe_n,
     };
     if report.volume.total_change_rel.is_nan() {
         bail!("the tissue volume became NaN: the simulation blew up; lower dt or the stiffnesses");

@@ -39,6 +39,10 @@ pub struct Scene {
     /// the garment's cost). Ignored by `--no-skin` runs and `table1`.
     #[serde(default)]
     pub compare_rigid: bool,
+    /// A region of the skin (by rest position; `Sphere`, `Box`, `Vertices` or `Union`) whose
+    /// mean displacement the report gives as `skin.probe_mean_displacement_m` (default none).
+    #[serde(default)]
+    pub probe: Option<Region>,
 }
 
 fn default_dt() -> f64 {

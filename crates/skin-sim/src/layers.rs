@@ -200,7 +200,10 @@ impl Region {
         }
     }
 
-    fn prepared(&self) -> Region {
+    /// The region ready for [`Region::contains`]: `Vertices` lists sorted and deduplicated
+    /// (recursively in unions).
+    #[must_use]
+    pub fn prepared(&self) -> Region {
         match self {
             Region::Vertices(v) => {
                 let mut v = v.clone();
