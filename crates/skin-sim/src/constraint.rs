@@ -167,9 +167,14 @@ fn solve_lambda_at(
     Some(best)
 }
 
+/// Largest vertex move of one tet projection, in units of the tet's rest size ∛V₀.
+pub const MAX_MOVE_REST_SIZES: f64 = 8.0;
+
 /// Result of one [`project_volumes`] call.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ProjectionStats {
+    /// Projections whose move was capped at [`MAX_MOVE_REST_SIZES`] · ∛V₀ (trust region).
+    pub capped: usize,
     /// Tets found outside their range in the first sweep.
     pub violating: usize,
     /// Sweeps run.
@@ -295,6 +300,20 @@ pub fn project_volumes_with(
             let g = tet_volume_gradient(&p);
             let Some(lambda) = solve_lambda_at(&p, &g, v, &w, target, mode) else {
                 continue;
+            };
+            // Trust region: one projection moves no vertex by more than MAX_MOVE_REST_SIZES
+            // times the tet's rest size ∛V₀ (∛V₀ is about half a regular tet's edge, so the
+            // cap is about four edge lengths: enough to restore a tet inverted by 40 % in one go).
+            // Near a sliver the cubic's smallest root can still be metres away (a MakeHuman
+            // breast tet moved a vertex 0.37 m and the next step blew up); the capped move
+            // goes part of the way and later sweeps/steps finish.
+            let reach = (0..4).map(|k| w[k] * g[k].length()).fold(0.0, f64::max);
+            let cap = MAX_MOVE_REST_SIZES * rest_volume[t].abs().cbrt();
+            let lambda = if reach * lambda.abs() > cap && reach > 0.0 {
+                stats.capped += 1;
+                lambda.signum() * cap / reach
+            } else {
+                lambda
             };
             clock += 1;
             for k in 0..4 {
@@ -550,5 +569,55 @@ mod tests {
         assert_eq!(st.remaining, 0, "{st:?}");
         assert_eq!(x[0], before[0]);
         assert_eq!(x[3], before[3]);
+    }
+
+    #[test]
+    fn a_sliver_projection_is_capped_at_the_rest_size() {
+        // Three fixed vertices nearly collinear (a sliver): lifting the free one back to the
+        // volume bound would move it ~950 m; the trust region stops it at 8·∛V₀.
+        let v0 = tet_volume(&tet());
+        let mut x = vec![
+            DVec3::ZERO,
+            DVec3::X,
+            DVec3::new(0.5, 1e-3, 0.0),
+            DVec3::new(0.3, 0.3, 0.1),
+        ];
+        let before = x.clone();
+        let v_before = tet_volume(&[x[0], x[1], x[2], x[3]]);
+        let st = project_volumes(
+            &mut x,
+            &[0.0, 0.0, 0.0, 1.0],
+            &[[0, 1, 2, 3]],
+            &[v0],
+            0.05,
+            0.05,
+            LambdaSolve::ExactCubic,
+            1,
+            None,
+        );
+        assert_eq!(st.capped, 1, "{st:?}");
+        let moved = (x[3] - before[3]).length();
+        let cap = MAX_MOVE_REST_SIZES * v0.cbrt();
+        assert!((moved - cap).abs() < 1e-12, "moved {moved} vs cap {cap}");
+        let v_after = tet_volume(&[x[0], x[1], x[2], x[3]]);
+        assert!(
+            v_after > v_before && v_after < (1.0 - 0.05) * v0,
+            "{v_before} → {v_after}"
+        );
+        // an ordinary violation is not capped
+        let mut y = tet().to_vec();
+        y[3] = y[0] + (y[3] - y[0]) * 0.5;
+        let st = project_volumes(
+            &mut y,
+            &[1.0; 4],
+            &[[0, 1, 2, 3]],
+            &[v0],
+            0.05,
+            0.05,
+            LambdaSolve::ExactCubic,
+            1,
+            None,
+        );
+        assert_eq!((st.capped, st.remaining), (0, 0), "{st:?}");
     }
 }
