@@ -1,5 +1,21 @@
 //! `snug`: the coupled cloth / soft-tissue scene runner.
 
+/// `println!` that ignores a closed stdout (`snug table1 | head` must not panic).
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($t)*);
+    }};
+}
+
+/// `print!` that ignores a closed stdout.
+macro_rules! say_raw {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout(), $($t)*);
+    }};
+}
+
 mod run;
 mod scene;
 mod slice;
@@ -91,7 +107,7 @@ fn real_main() -> Result<()> {
             let s = scene::Scene::load(&scene)?;
             let body = run::build_body(&s)?;
             let (cloth, fit) = run::build_cloth(&s, &body)?;
-            println!(
+            say!(
                 "{}: ok — {} tets, {} skin vertices ({} free), {} cloth vertices",
                 scene.display(),
                 body.mesh.tets.len(),
@@ -100,7 +116,7 @@ fn real_main() -> Result<()> {
                 cloth.x.len()
             );
             if let Some(f) = fit {
-                println!(
+                say!(
                     "fitted band: body girth {:.4} m, rest circumference {:.4} m, generated at \
                      radius {:.4} m around {:.4?}, fit-in from {:.3}×",
                     f.body_girth_m,
@@ -111,7 +127,7 @@ fn real_main() -> Result<()> {
                 );
             }
             if body.mesh.repair.changed_anything() {
-                println!("layer repair: {:?}", body.mesh.repair);
+                say!("layer repair: {:?}", body.mesh.repair);
             }
             Ok(())
         }
@@ -140,11 +156,16 @@ fn run_scene(
     let r = run::run(&s, Some(&out), &opts, stop)
         .with_context(|| format!("running {}", path.display()))?;
     let rep = &r;
-    println!(
+    say!(
         "{}: {} steps in {:.2} s ({:.1} steps/s), {} tets, {} cloth vertices",
-        rep.scene, rep.steps, rep.wall_seconds, rep.steps_per_second, rep.tets, rep.cloth_vertices
+        rep.scene,
+        rep.steps,
+        rep.wall_seconds,
+        rep.steps_per_second,
+        rep.tets,
+        rep.cloth_vertices
     );
-    println!(
+    say!(
         "  volume change {:+.3} %, tet ratio [{:.3}, {:.3}], max penetration {:.2} mm, {} contacts, peak pressure {:.2} kPa",
         100.0 * rep.volume.total_change_rel,
         rep.volume.tet_ratio_min,
@@ -153,18 +174,18 @@ fn run_scene(
         rep.contact.contacts_last_step,
         rep.contact.max_pressure_kpa
     );
-    println!(
+    say!(
         "  skin indentation {:.2} mm, bulge {:.2} mm, garment max strain {:.1} %",
         1e3 * rep.skin.max_indentation_m,
         1e3 * rep.skin.max_bulge_m,
         100.0 * rep.garment.max_strain
     );
     if rep.interrupted {
-        println!(
+        say!(
             "  interrupted: the outputs hold the state at step {}",
             rep.steps
         );
     }
-    println!("  wrote {}", out.display());
+    say!("  wrote {}", out.display());
     Ok(())
 }

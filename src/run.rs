@@ -126,7 +126,19 @@ pub struct SkinReport {
     pub probe_mean_displacement_m: Option<[f64; 3]>,
     /// Skin vertices inside the probe region.
     pub probe_vertices: usize,
+    /// Mean CG iterations of the skin solve per coupled step (0 with `solver: Cholesky`).
+    pub mean_solver_iterations: f64,
 }
+
+/// The skin's CG in the runner: relative tolerance 1e-4, and an absolute floor of 3 µm/s RMS
+/// (near equilibrium the relative test alone asked for 35 iterations a step on the bracelet;
+/// with the floor 20, results within the run-to-run spread of the exact Cholesky solve:
+/// docs/benchmarks.md, "Skin CG stopping rule").
+pub const SKIN_CG: CgSettings = CgSettings {
+    tolerance: 1e-4,
+    max_iterations: 300,
+    absolute_tolerance: 3e-6,
+};
 
 /// Builds the soft-tissue body of a scene.
 pub fn build_body(scene: &Scene) -> Result<SkinBody> {
@@ -154,10 +166,7 @@ pub fn build_body(scene: &Scene) -> Result<SkinBody> {
     let mut body =
         SkinBody::new(mesh, scene.body.material.clone()).context("in `body.material`")?;
     body.set_linear_solver(match scene.body.solver {
-        SolverSpec::Cg => LinearSolver::Cg(CgSettings {
-            tolerance: 1e-4,
-            max_iterations: 300,
-        }),
+        SolverSpec::Cg => LinearSolver::Cg(SKIN_CG),
         SolverSpec::Cholesky => LinearSolver::Cholesky,
     });
     Ok(body)
@@ -578,6 +587,7 @@ pub fn run(
             &mut times,
         )?;
     }
+    let (mut solver_iterations, mut solver_steps) = (0usize, 0usize);
     for k in 1..=steps {
         if stop.load(Ordering::Relaxed) {
             report.interrupted = true;
@@ -589,6 +599,8 @@ pub fn run(
         report.phase_seconds.forces_integrator += st.forces_integrator_seconds;
         report.phase_seconds.geometric_constraints += st.geometric_constraint_seconds;
         report.phase_seconds.collision += st.collision_seconds;
+        solver_iterations += st.skin_solver_iterations;
+        solver_steps += 1;
         report.contact.max_penetration_any_step_m = report
             .contact
             .max_penetration_any_step_m
@@ -718,6 +730,7 @@ pub fn run(
         max_bulge_m: disp.iter().copied().fold(0.0, f64::max),
         probe_mean_displacement_m: probe_mean,
         probe_vertices: probe_n,
+        mean_solver_iterations: solver_iterations as f64 / solver_steps.max(1) as f64,
     };
     if report.volume.total_change_rel.is_nan() {
         bail!("the tissue volume became NaN: the simulation blew up; lower dt or the stiffnesses");
@@ -730,7 +743,7 @@ pub fn run(
         && out.is_some()
     {
         if !opts.quiet {
-            println!(
+            say!(
                 "{}: the same garment on the rigid body (compare_rigid)",
                 scene.name
             );

@@ -101,7 +101,7 @@ pub fn table1(markdown: Option<&Path>, steps: usize, stop: Arc<AtomicBool>) -> R
             paper
         );
     }
-    print!("{md}");
+    say_raw!("{md}");
     if let Some(m) = markdown {
         std::fs::write(m, &md)?;
     }

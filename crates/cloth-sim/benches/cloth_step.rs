@@ -33,6 +33,7 @@ fn bench(c: &mut Criterion) {
     let cg = LinearSolver::Cg(CgSettings {
         tolerance: 1e-4,
         max_iterations: 200,
+        absolute_tolerance: 0.0,
     });
     for (label, res) in [("2k", 0.0165), ("10k", 0.0074)] {
         for (sname, solver) in [("cg", cg), ("cholesky", LinearSolver::Cholesky)] {

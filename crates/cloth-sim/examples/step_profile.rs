@@ -14,6 +14,7 @@ fn main() {
         Some("cg") => LinearSolver::Cg(CgSettings {
             tolerance: 1e-4,
             max_iterations: 200,
+            absolute_tolerance: 0.0,
         }),
         _ => LinearSolver::Cholesky,
     };

@@ -12,6 +12,8 @@ use snug_numerics::solve::CgSettings;
 struct CgSettingsDef {
     tolerance: f64,
     max_iterations: usize,
+    #[serde(default)]
+    absolute_tolerance: f64,
 }
 
 /// Serde mirror of [`LinearSolver`]: RON `Cg((tolerance: 1e-4, max_iterations: 200))` or

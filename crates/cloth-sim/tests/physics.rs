@@ -270,6 +270,7 @@ fn bad_input_is_an_error_not_a_panic() {
         solver: LinearSolver::Cg(cloth_sim::CgSettings {
             tolerance: 0.0,
             max_iterations: 10,
+            absolute_tolerance: 0.0,
         }),
         ..Default::default()
     };

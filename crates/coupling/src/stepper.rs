@@ -130,6 +130,8 @@ pub struct CoupledStepStats {
     pub normal_force: f64,
     /// Skin whole-object volume, m³.
     pub skin_volume: f64,
+    /// CG iterations of this step's skin solve (0 for Cholesky).
+    pub skin_solver_iterations: usize,
 }
 
 enum SkinCmd {
@@ -327,6 +329,7 @@ impl CoupledStepper {
             } => {
                 out.forces_integrator_seconds += stats.forces_integrator_seconds;
                 out.geometric_constraint_seconds += stats.geometric_constraint_seconds;
+                out.skin_solver_iterations = stats.solver_iterations;
                 out.collision_seconds += refit_seconds;
                 out.skin_volume = volume;
                 (dph, surface)

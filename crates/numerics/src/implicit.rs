@@ -449,6 +449,7 @@ mod tests {
             LinearSolver::Cg(CgSettings {
                 tolerance: 1e-12,
                 max_iterations: 100,
+                absolute_tolerance: 0.0,
             }),
         ] {
             assemble(&mut sys);

@@ -62,6 +62,12 @@ pub struct CgSettings {
     pub tolerance: f64,
     /// Iteration cap (default `200`).
     pub max_iterations: usize,
+    /// Absolute floor on the error, as an RMS velocity in m/s (default `0`: off). CG also
+    /// stops once the preconditioned residual `δ = rᵀP⁻¹r` (≈ `eᵀDe` for the Δv error `e`,
+    /// `D` the diagonal blocks, mass-dominated) is at most `absolute_tolerance² · Σ tr(Dᵢ)/3`
+    /// over the free rows: near equilibrium the right-hand side `b` is small and the relative
+    /// test alone asks for errors far below anything visible.
+    pub absolute_tolerance: f64,
 }
 
 impl Default for CgSettings {
@@ -69,7 +75,27 @@ impl Default for CgSettings {
         Self {
             tolerance: 1e-6,
             max_iterations: 200,
+            absolute_tolerance: 0.0,
         }
+    }
+}
+
+impl CgSettings {
+    /// The stopping threshold on `δ` for a system whose initial `δ` is `delta0`.
+    fn threshold(&self, a: &BlockMatrix, constrained: &[bool], delta0: f64) -> f64 {
+        let rel = self.tolerance * self.tolerance * delta0;
+        if self.absolute_tolerance <= 0.0 {
+            return rel;
+        }
+        let p = &*a.pattern;
+        let mass: f64 = (0..p.n())
+            .filter(|&i| !constrained[i])
+            .map(|i| {
+                let d = a.blocks[p.diag_slot(i)];
+                (d.x_axis.x + d.y_axis.y + d.z_axis.z) / 3.0
+            })
+            .sum();
+        rel.max(self.absolute_tolerance * self.absolute_tolerance * mass)
     }
 }
 
@@ -344,9 +370,9 @@ fn solve_pcg_ssor(
         x[i] = DVec3::ZERO;
     }
     let mut delta: f64 = (0..n).map(|i| r[i].dot(c[i])).sum();
-    let eps2 = settings.tolerance * settings.tolerance;
+    let stop = settings.threshold(a, constrained, delta0);
     let mut it = 0;
-    while delta > eps2 * delta0 && it < settings.max_iterations {
+    while delta > stop && it < settings.max_iterations {
         // t = (D̃ + U)⁻¹ ĉ; u = (D̃ + L)⁻¹ (ĉ − (2 − ω) D̃ t); q̂ = t + u
         upper_solve(a, fs, constrained, pinv, c, t);
         let mut cq = 0.0;
@@ -493,12 +519,12 @@ pub fn solve_pcg_with(
             (lo..hi).map(|i| r[i].dot(c[i])).sum()
         })
     };
-    let eps2 = settings.tolerance * settings.tolerance;
+    let stop = settings.threshold(a, constrained, delta0);
     let (cols, blocks) = (a.pattern.cols(), &a.blocks[..]);
     let (fptr, fslots) = (&ws.free.ptr, &ws.free.slots);
     let pinv = &ws.pinv;
     let mut it = 0;
-    while delta > eps2 * delta0 && it < settings.max_iterations {
+    while delta > stop && it < settings.max_iterations {
         // q = S·A·c and cᵀq
         let cq = {
             let c = &ws.c;
@@ -852,6 +878,7 @@ mod tests {
         let settings = CgSettings {
             tolerance: 1e-12,
             max_iterations: 1000,
+            absolute_tolerance: 0.0,
         };
         let mut x2 = z.clone();
         let mut ch = CholeskySolver::new(a.pattern.clone(), &c).expect("sym");
@@ -881,6 +908,66 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn absolute_tolerance_stops_near_equilibrium_with_a_small_error() {
+        // A right-hand side 1e-6 of the usual size (a body near equilibrium): the relative
+        // test alone iterates to an error of ~1e-12 m/s; the floor of 1e-6 m/s stops early
+        // with an RMS error (diagonal-weighted, vs Cholesky) of the floor's order.
+        let (n, stride) = (3000, 40);
+        let a = spd_with(n, stride);
+        let b: Vec<DVec3> = (0..n)
+            .map(|i| 1e-6 * DVec3::new((i % 13) as f64, 1.0, -0.5))
+            .collect();
+        let c: Vec<bool> = (0..n).map(|i| i % 7 == 0).collect();
+        let mut exact = vec![DVec3::ZERO; n];
+        let mut ch = CholeskySolver::new(a.pattern.clone(), &c).expect("sym");
+        ch.solve(&a, &b, &mut exact).expect("llt");
+        let atol = 1e-6;
+        let p = &*a.pattern;
+        let rms_error = |x: &[DVec3]| {
+            let (mut e2, mut m) = (0.0, 0.0);
+            for i in (0..n).filter(|&i| !c[i]) {
+                let d = a.blocks[p.diag_slot(i)];
+                let e = x[i] - exact[i];
+                e2 += e.dot(d * e);
+                m += (d.x_axis.x + d.y_axis.y + d.z_axis.z) / 3.0;
+            }
+            (e2 / m).sqrt()
+        };
+        for pre in [Preconditioner::BlockJacobi, Preconditioner::BlockSsor(1.4)] {
+            let mut its = [0; 2];
+            for (k, abs) in [0.0, atol].into_iter().enumerate() {
+                let settings = CgSettings {
+                    tolerance: 1e-10,
+                    max_iterations: 2000,
+                    absolute_tolerance: abs,
+                };
+                let mut x = vec![DVec3::ZERO; n];
+                let info = solve_pcg_with(
+                    &a,
+                    &b,
+                    &c,
+                    &mut x,
+                    &settings,
+                    pre,
+                    &mut CgWorkspace::default(),
+                )
+                .expect("pcg");
+                its[k] = info.iterations;
+                let err = rms_error(&x);
+                if abs > 0.0 {
+                    assert!(
+                        err < 10.0 * atol && err > 1e-3 * atol,
+                        "{pre:?}: error {err}"
+                    );
+                } else {
+                    assert!(err < 1e-3 * atol, "{pre:?}: error {err}");
+                }
+            }
+            assert!(its[1] < its[0] / 2, "{pre:?}: iterations {its:?}");
         }
     }
 

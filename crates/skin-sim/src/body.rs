@@ -272,6 +272,7 @@ impl SkinBody {
             solver: LinearSolver::Cg(CgSettings {
                 tolerance: 1e-5,
                 max_iterations: 300,
+                absolute_tolerance: 0.0,
             }),
             system: {
                 let mut s = ImplicitSystem::new(pattern);
