@@ -71,6 +71,16 @@ pub struct Cloth {
     contacts: Vec<DirectionConstraint>,
     /// Forces of the last step's holds.
     contact_forces: Vec<(u32, DVec3)>,
+    /// A reshaping fit-in: per triangle the corners it starts from and goes to, and the
+    /// progress last applied to `rest`.
+    morph: Option<Morph>,
+}
+
+#[derive(Debug)]
+struct Morph {
+    from: Vec<[DVec3; 3]>,
+    to: Vec<[DVec3; 3]>,
+    applied: f64,
 }
 
 /// A contact hold for one cloth step (see [`Cloth::set_contact_constraints`]).
@@ -104,6 +114,9 @@ pub struct ClothBuilder {
     fabric: Fabric,
     params: ClothParams,
     attachments: Vec<Attachment>,
+    initial: Option<Vec<DVec3>>,
+    rest_shapes: Option<Vec<[DVec3; 3]>>,
+    rest_from: Option<Vec<[DVec3; 3]>>,
 }
 
 impl ClothBuilder {
@@ -115,7 +128,42 @@ impl ClothBuilder {
             fabric,
             params: ClothParams::default(),
             attachments: Vec::new(),
+            initial: None,
+            rest_shapes: None,
+            rest_from: None,
         }
+    }
+
+    /// A fit-in that reshapes instead of scaling: during `params.fit_in` (required) each
+    /// triangle's rest shape goes linearly, corner by corner, from these three 3D corners to
+    /// its rest shape (the fit-in's progress `min(t / duration, 1)`; its `initial_scale` still
+    /// scales on top, 1 for a pure reshape). With `from` the start geometry, a garment whose
+    /// parts are shortened by different amounts starts unstrained and tightens smoothly.
+    #[must_use]
+    pub fn fit_in_from(mut self, from: Vec<[DVec3; 3]>) -> Self {
+        self.rest_from = Some(from);
+        self
+    }
+
+    /// Gives every triangle its own rest shape: three 3D corners (in the triangle's vertex
+    /// order), flattened into their own plane like an OBJ garment's triangles, instead of the
+    /// rest shape from the pattern or the garment's positions. The rest shapes need not fit
+    /// together (e.g. a shell whose parts are shortened by different amounts).
+    #[must_use]
+    pub fn rest_shapes(mut self, corners: Vec<[DVec3; 3]>) -> Self {
+        self.rest_shapes = Some(corners);
+        self
+    }
+
+    /// Starts the cloth at these positions (one per garment vertex) instead of the garment's
+    /// positions scaled by the fit-in start; the rest shape still comes from the garment. For a
+    /// garment whose rest shape is not a scaled copy of a collision-free start (e.g. a shell
+    /// offset from the body whose rest shape is smaller in some directions than in others).
+    /// Pins and handles start here too.
+    #[must_use]
+    pub fn initial_positions(mut self, x: Vec<DVec3>) -> Self {
+        self.initial = Some(x);
+        self
     }
 
     /// Sets the parameters.
@@ -182,6 +230,9 @@ impl Cloth {
             fabric,
             params,
             attachments,
+            initial,
+            rest_shapes,
+            rest_from,
         } = b;
         fabric.validate()?;
         params.validate()?;
@@ -239,13 +290,58 @@ impl Cloth {
                 });
             }
         }
+        if let Some(r) = &rest_shapes {
+            if r.len() != g.triangles.len() {
+                return Err(bad(
+                    "rest_shapes",
+                    format!(
+                        "{} rest shapes for {} triangles",
+                        r.len(),
+                        g.triangles.len()
+                    ),
+                ));
+            }
+            if let Some(k) = r.iter().position(|c| !c.iter().all(|p| p.is_finite())) {
+                return Err(bad("rest_shapes", format!("triangle {k} is not finite")));
+            }
+        }
+        if let Some(r) = &rest_from {
+            if r.len() != g.triangles.len() {
+                return Err(bad(
+                    "fit_in_from",
+                    format!("{} shapes for {} triangles", r.len(), g.triangles.len()),
+                ));
+            }
+            if let Some(k) = r.iter().position(|c| !c.iter().all(|p| p.is_finite())) {
+                return Err(bad("fit_in_from", format!("triangle {k} is not finite")));
+            }
+            if params.fit_in.is_none() {
+                return Err(bad(
+                    "fit_in_from",
+                    "needs params.fit_in (its duration is the reshaping time)",
+                ));
+            }
+        }
+        // The corners a reshaping fit-in goes to (rest_shapes, else the garment's geometry).
+        let morph = rest_from.map(|from| {
+            let to: Vec<[DVec3; 3]> = match &rest_shapes {
+                Some(r) => r.clone(),
+                None => g
+                    .triangles
+                    .iter()
+                    .map(|t| t.map(|i| g.positions[i as usize]))
+                    .collect(),
+            };
+            (from, to)
+        });
         // Rest shape per triangle.
         let mut rest = Vec::with_capacity(g.triangles.len());
         let mut rest_uv = Vec::with_capacity(g.triangles.len());
         for (k, t) in g.triangles.iter().enumerate() {
-            let uv = match &g.pattern {
-                Some(p) => t.map(|i| p[i as usize]),
-                None => flatten(t.map(|i| g.positions[i as usize])),
+            let uv = match (&rest_shapes, &g.pattern) {
+                (Some(r), _) => flatten(r[k]),
+                (None, Some(p)) => t.map(|i| p[i as usize]),
+                (None, None) => flatten(t.map(|i| g.positions[i as usize])),
             };
             let longest = (0..3)
                 .map(|e| uv[e].distance_squared(uv[(e + 1) % 3]))
@@ -390,11 +486,25 @@ impl Cloth {
             );
             0.5 * (lo + hi)
         };
-        let x: Vec<DVec3> = g
-            .positions
-            .iter()
-            .map(|p| centre + (*p - centre) * s0)
-            .collect();
+        let x: Vec<DVec3> = match initial {
+            Some(x) => {
+                if x.len() != n {
+                    return Err(bad(
+                        "initial_positions",
+                        format!("{} positions for {n} vertices", x.len()),
+                    ));
+                }
+                if let Some(i) = x.iter().position(|p| !p.is_finite()) {
+                    return Err(ClothError::NonFinitePosition { vertex: i });
+                }
+                x
+            }
+            None => g
+                .positions
+                .iter()
+                .map(|p| centre + (*p - centre) * s0)
+                .collect(),
+        };
         let mut driver = vec![u32::MAX; n];
         for (k, a) in attachments.iter().enumerate() {
             for &i in &a.vertices {
@@ -403,7 +513,7 @@ impl Cloth {
         }
         let constrained: Vec<bool> = driver.iter().map(|&d| d != u32::MAX).collect();
         let ntri = g.triangles.len();
-        Ok(Self {
+        let mut cloth = Self {
             anchor: x.clone(),
             v: vec![DVec3::ZERO; n],
             x,
@@ -434,7 +544,44 @@ impl Cloth {
             cholesky: None,
             contacts: Vec::new(),
             contact_forces: Vec::new(),
-        })
+            morph: None,
+        };
+        if let Some((from, to)) = morph {
+            cloth.morph = Some(Morph {
+                from,
+                to,
+                applied: f64::NAN,
+            });
+            cloth.apply_morph(0.0)?;
+        }
+        Ok(cloth)
+    }
+
+    /// Sets the rest shapes of a reshaping fit-in ([`ClothBuilder::fit_in_from`]) for time `t`.
+    fn apply_morph(&mut self, t: f64) -> Result<(), ClothError> {
+        let Some(m) = &mut self.morph else {
+            return Ok(());
+        };
+        let a = match self.params.fit_in {
+            Some(f) if f.duration > 0.0 => (t / f.duration).clamp(0.0, 1.0),
+            _ => 1.0,
+        };
+        if a == m.applied {
+            return Ok(());
+        }
+        let mut rest = Vec::with_capacity(m.from.len());
+        for (k, (f, g)) in m.from.iter().zip(&m.to).enumerate() {
+            let c = [0, 1, 2].map(|i| f[i].lerp(g[i], a));
+            let uv = flatten(c);
+            let area = 0.5 * (uv[1] - uv[0]).perp_dot(uv[2] - uv[0]).abs();
+            match TriangleRest::new(uv).filter(|_| area > 0.0) {
+                Some(r) => rest.push(r),
+                None => return Err(ClothError::DegenerateTriangle { index: k, area }),
+            }
+        }
+        self.rest = rest;
+        m.applied = a;
+        Ok(())
     }
 
     /// Simulation time, s.
@@ -745,6 +892,7 @@ impl Cloth {
         }
         let h = dt;
         let t1 = self.time + h;
+        self.apply_morph(t1)?;
         let s = self.params.rest_scale(t1);
         let mem = self.membrane();
         // 1. Per-triangle kernels, in parallel, into per-element buffers.
@@ -1011,5 +1159,95 @@ mod tests {
             }
         }
         assert!(ours.factor_len() > 0);
+    }
+
+    /// `initial_positions`: the cloth (and its pins) start there, the rest shape stays the
+    /// garment's; a wrong count is an error.
+    #[test]
+    fn initial_positions_start_there_with_the_garment_rest_shape() {
+        let g = garments::rectangle(0.2, 0.2, 0.05, Placement::default()).expect("rectangle");
+        let fabric = Fabric::preset("jersey").expect("jersey");
+        let start: Vec<DVec3> = g.positions.iter().map(|p| *p * 1.1).collect();
+        let cloth = ClothBuilder::new(g.clone(), fabric.clone())
+            .initial_positions(start.clone())
+            .pin([0])
+            .build()
+            .expect("build");
+        assert_eq!(cloth.x, start);
+        assert!(
+            cloth.max_strain() > 0.09,
+            "stretched by 10 %: {}",
+            cloth.max_strain()
+        );
+        let mut cloth = cloth;
+        cloth.step(1.0 / 60.0).expect("step");
+        assert_eq!(cloth.x[0], start[0]);
+        let short = start[..3].to_vec();
+        assert!(
+            ClothBuilder::new(g.clone(), fabric.clone())
+                .initial_positions(short)
+                .build()
+                .is_err()
+        );
+        // Rest shapes 10 % larger than the geometry: no strain at the start.
+        let big: Vec<[DVec3; 3]> = g
+            .triangles
+            .iter()
+            .map(|t| t.map(|i| g.positions[i as usize] * 1.1))
+            .collect();
+        let cloth = ClothBuilder::new(g.clone(), fabric.clone())
+            .initial_positions(start)
+            .rest_shapes(big.clone())
+            .build()
+            .expect("build");
+        assert!(cloth.max_strain().abs() < 1e-9, "{}", cloth.max_strain());
+        // A reshaping fit-in from the start geometry (1.1 × the garment) to rest shapes of 0.8 ×
+        // the garment: unstrained at the start, 1.1 / 0.8 − 1 = 37.5 % stretched (held by pins)
+        // once the fit-in is over.
+        let small: Vec<[DVec3; 3]> = big.iter().map(|c| c.map(|p| p / 1.1 * 0.8)).collect();
+        let from: Vec<[DVec3; 3]> = big.clone();
+        let params = ClothParams {
+            fit_in: Some(crate::FitIn {
+                initial_scale: 1.0,
+                duration: 0.05,
+            }),
+            gravity: DVec3::ZERO,
+            ..ClothParams::default()
+        };
+        let all: Vec<u32> = (0..g.positions.len() as u32).collect();
+        let mut cloth = ClothBuilder::new(g.clone(), fabric.clone())
+            .params(params)
+            .initial_positions(start_of(&g))
+            .rest_shapes(small)
+            .fit_in_from(from.clone())
+            .pin(all)
+            .build()
+            .expect("build");
+        assert!(cloth.max_strain().abs() < 1e-9, "{}", cloth.max_strain());
+        for _ in 0..6 {
+            cloth.step(0.01).expect("step");
+        }
+        assert!(
+            (cloth.max_strain() - 0.375).abs() < 1e-9,
+            "{}",
+            cloth.max_strain()
+        );
+        assert!(
+            ClothBuilder::new(g.clone(), fabric.clone())
+                .fit_in_from(from)
+                .build()
+                .is_err(),
+            "fit_in_from without params.fit_in"
+        );
+        assert!(
+            ClothBuilder::new(g, fabric)
+                .rest_shapes(big[1..].to_vec())
+                .build()
+                .is_err()
+        );
+    }
+
+    fn start_of(g: &Garment) -> Vec<DVec3> {
+        g.positions.iter().map(|p| *p * 1.1).collect()
     }
 }
