@@ -2,6 +2,7 @@
 
 mod run;
 mod scene;
+mod skin_garment;
 mod slice;
 mod table1;
 

@@ -69,6 +69,9 @@ pub struct RigidBaseline {
     /// the rigid body; compare `garment.max_sink_m`).
     pub max_sink_m: f64,
     pub mean_sink_m: f64,
+    /// Mean displacement of the skin in the scene's `probe` region, m (zero: the rigid body
+    /// cannot move; compare `skin.probe_mean_displacement_m`).
+    pub probe_mean_displacement_m: Option<[f64; 3]>,
 }
 
 #[derive(Clone, Debug, Serialize, Default)]
@@ -239,7 +242,43 @@ pub fn build_cloth(scene: &Scene, body: &SkinBody) -> Result<(Cloth, Option<Band
     let pl = g.placement;
     let mut params = g.params;
     let mut fit = None;
+    // A skin shell's rest shapes and pins (it starts at its garment positions).
+    let mut shell: Option<(Vec<[DVec3; 3]>, Vec<u32>)> = None;
     let garment: Garment = match &g.shape {
+        GarmentShape::SkinShell {
+            parts,
+            clearance,
+            pin,
+        } => {
+            let skin: Vec<DVec3> = body
+                .skin_vertex_ids()
+                .iter()
+                .map(|&i| body.mesh.positions[i as usize])
+                .collect();
+            let s = crate::skin_garment::build(
+                parts,
+                *clearance,
+                0.5 * res,
+                pin.as_ref(),
+                &skin,
+                body.skin_triangles(),
+                pl.axis,
+            )
+            .context("in `garment.shape`")?;
+            // Put on by reshaping: each triangle's rest shape goes from its start shape to its
+            // true shape over the fit-in (the fit-in's scale, 1 by default, on top).
+            if params.fit_in.is_none() {
+                params.fit_in = Some(cloth_sim::FitIn {
+                    initial_scale: 1.0 / params.size_factor,
+                    duration: 0.5,
+                });
+            }
+            shell = Some((s.rest, s.pins));
+            Ok(Garment {
+                placement: pl,
+                ..s.garment
+            })
+        }
         GarmentShape::FittedBand {
             width,
             tightness,
@@ -396,6 +435,21 @@ pub fn build_cloth(scene: &Scene, body: &SkinBody) -> Result<(Cloth, Option<Band
     };
     let fabric = scene.fabric()?;
     let mut b = ClothBuilder::new(garment.clone(), fabric).params(params);
+    if let Some((rest, pins)) = shell {
+        let start = garment.positions.clone();
+        let from: Vec<[DVec3; 3]> = garment
+            .triangles
+            .iter()
+            .map(|t| t.map(|i| start[i as usize]))
+            .collect();
+        b = b
+            .rest_shapes(rest)
+            .fit_in_from(from)
+            .initial_positions(start);
+        if !pins.is_empty() {
+            b = b.pin(pins);
+        }
+    }
     if g.pin_suggested {
         b = b.pin_suggested();
     }
@@ -761,6 +815,7 @@ pub fn run(
             mean_strain: r.garment.mean_strain,
             max_sink_m: max(&sink_rigid),
             mean_sink_m: mean(&sink_rigid),
+            probe_mean_displacement_m: r.skin.probe_mean_displacement_m,
         });
         Some((r.final_cloth_x, sink_soft))
     } else {

@@ -206,6 +206,21 @@ pub enum GarmentShape {
     Bra(BraSize),
     /// An OBJ garment (rest shape from its geometry), path relative to the scene file.
     Obj(PathBuf),
+    /// A garment cut from the body's own skin (a bra's band, cups and straps): the skin
+    /// triangles of each part, moved out along the skin normals by `clearance`, with rest
+    /// shapes shorter than the skin by the part's `around`/`along` fractions (see
+    /// src/skin_garment.rs and docs/scene-format.md).
+    SkinShell {
+        /// The parts; a skin triangle in several parts belongs to the last.
+        parts: Vec<crate::skin_garment::ShellPart>,
+        /// Gap between the skin and the generated shell, m (default 0.005).
+        #[serde(default = "default_clearance")]
+        clearance: f64,
+        /// Shell vertices over this skin region are pinned where they start (e.g. strap ends
+        /// on the fixed shoulders; default none).
+        #[serde(default)]
+        pin: Option<Region>,
+    },
 }
 
 /// A fabric preset or explicit values.
@@ -428,6 +443,17 @@ impl Scene {
             }
             if !(0.0..0.5).contains(&clearance) {
                 bail!("field `garment.shape.clearance` = {clearance}: use a gap in [0, 0.5) m");
+            }
+        }
+        if let GarmentShape::SkinShell {
+            parts, clearance, ..
+        } = &self.garment.shape
+        {
+            crate::skin_garment::validate(parts, *clearance)?;
+            if self.garment.clip_below.is_some() {
+                bail!(
+                    "field `garment.clip_below` does not apply to a SkinShell: shape it with                      the parts' regions instead"
+                );
             }
         }
         self.body

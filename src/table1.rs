@@ -35,6 +35,10 @@ const ROWS: &[(&str, &str)] = &[
         "bracelet: 15360 tets, 10.9 FPS, 74 / 14 / 12 %",
     ),
     (
+        "scenes/human-bra.ron",
+        "bra: 11148 tets, 4.8 FPS, 66 / 8 / 26 %",
+    ),
+    (
         "scenes/human-skirt-m.ron",
         "skirt (some regions): 15951 tets, 4.1 FPS, 67 / 8 / 25 %",
     ),

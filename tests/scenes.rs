@@ -155,3 +155,50 @@ fn rigid_baseline_does_not_deform() {
             > 0
     );
 }
+
+/// The bra cut from the female figure's skin (SkinShell, issue 6): with soft tissue it lifts
+/// the breasts (the mean upward displacement of their skin from rest is positive; 0.31 mm in
+/// the full 90 steps), while on the rigid body (compare_rigid) the same bra cannot move them;
+/// it presses like a bra (kPa), starts and stays out of the skin, and the tissue keeps its
+/// volume.
+#[test]
+fn human_bra_lifts_the_breasts() {
+    let r = report("scenes/human-bra.ron", None, &[]);
+    let f = |a: &str, b: &str| r[a][b].as_f64().expect("number");
+    let lift = r["skin"]["probe_mean_displacement_m"][1]
+        .as_f64()
+        .expect("probe");
+    assert!(lift > 1e-4, "lift {lift} m: {r}");
+    assert!(r["skin"]["probe_vertices"].as_u64().expect("probe") > 100);
+    let rigid = &r["rigid_baseline"]["probe_mean_displacement_m"];
+    for k in 0..3 {
+        assert_eq!(rigid[k].as_f64(), Some(0.0), "{r}");
+    }
+    assert!(
+        r["rigid_baseline"]["contacts_last_step"]
+            .as_u64()
+            .expect("n")
+            > 0
+    );
+    let t = f("contact", "cloth_thickness_m");
+    assert!(f("contact", "max_penetration_any_step_m") <= 0.1 * t, "{r}");
+    assert!(f("volume", "total_change_rel").abs() < 0.01);
+    let p95 = f("contact", "p95_pressure_kpa");
+    assert!(p95 > 0.5 && p95 < 20.0, "{r}");
+    let tets = r["tets"].as_u64().expect("tets");
+    assert!(
+        (11_000..=41_000).contains(&tets),
+        "paper range 11k-41k: {tets}"
+    );
+    let files = r["files"].as_array().expect("files");
+    for want in [
+        "garment.png",
+        "garment_rigid.png",
+        "garment_sink.png",
+        "displacement.png",
+        "pressure.png",
+        "strain.png",
+    ] {
+        assert!(files.iter().any(|f| f == want), "{want} missing: {files:?}");
+    }
+}
