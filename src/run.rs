@@ -1018,7 +1018,19 @@ fn write_outputs(
         .iter()
         .map(|s| s[0].abs().max(s[1].abs()).max(s[2].abs()))
         .collect();
-    let smax = strain.iter().fold(1e-4f64, |m, s| m.max(*s));
+    // Colour scale up to the 99th percentile (as the pressure map), the title gives the peak:
+    // one crumpled triangle (the bra's cup edge under a nipple: 266 %) washed the map out.
+    let speak = strain.iter().fold(0.0f64, |m, s| m.max(*s));
+    let smax = {
+        let mut sorted = strain.clone();
+        sorted.sort_by(f64::total_cmp);
+        sorted
+            .get((sorted.len() as f64 * 0.99) as usize)
+            .or(sorted.last())
+            .copied()
+            .unwrap_or(0.0)
+            .max(1e-4)
+    };
     let mut rs = RenderScene::new();
     rs.add_mesh(MeshLayer::new(
         skin_now,
@@ -1041,7 +1053,10 @@ fn write_outputs(
             unit: "% strain",
             scale: 1.0,
         })
-        .with_title(&title("garment strain"))
+        .with_title(&title(&format!(
+            "garment strain, peak {:.0} %",
+            100.0 * speak
+        )))
         .save_png(o.join("strain.png"))?;
     // 5. with and without soft tissue (compare_rigid): the garment on the rigid body, and the
     //    soft-tissue garment coloured by how deep it sank below the unloaded skin
