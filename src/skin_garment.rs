@@ -654,4 +654,47 @@ mod tests {
         .expect("shell");
         assert_eq!(s.pins.len(), 12);
     }
+
+    /// Remeshing: a shell cut from a coarse skin (26 mm edges) with `min_edge` 5 mm has its
+    /// long edges split (none above 3 · min_edge, before smoothing), keeps every vertex at least
+    /// the clearance outside the faceted skin, and a later part takes its triangles from an
+    /// earlier one.
+    #[test]
+    fn remeshed_shell_is_finer_and_outside() {
+        let (x, tris) = cylinder(24, 8);
+        let band = Region::Box {
+            min: [-1.0, 0.05, -1.0],
+            max: [1.0, 0.15, 1.0],
+        };
+        let front = Region::Box {
+            min: [-1.0, 0.05, 0.05],
+            max: [1.0, 0.15, 1.0],
+        };
+        let parts = [part(band.clone(), 0.1, 0.0), part(front, 0.0, 0.2)];
+        let coarse = build(&parts, 0.005, 0.0, None, &x, &tris, DVec3::Y).expect("coarse");
+        let fine = build(&parts, 0.005, 0.005, None, &x, &tris, DVec3::Y).expect("fine");
+        assert!(coarse.part_triangles[1] > 0);
+        assert_eq!(
+            coarse.part_triangles.iter().sum::<usize>(),
+            coarse.garment.triangles.len()
+        );
+        assert!(fine.garment.triangles.len() > 4 * coarse.garment.triangles.len());
+        let p = &fine.garment.positions;
+        let longest = fine
+            .garment
+            .triangles
+            .iter()
+            .flat_map(|t| {
+                (0..3).map(move |e| p[t[e] as usize].distance(p[t[(e + 1) % 3] as usize]))
+            })
+            .fold(0.0, f64::max);
+        assert!(longest < 0.02, "{longest}");
+        // The facets of the skin are 0.1·cos(π/24) from the axis.
+        let facet = 0.1 * (std::f64::consts::PI / 24.0).cos();
+        for q in p {
+            let r = (q.x * q.x + q.z * q.z).sqrt();
+            assert!(r >= facet + 0.005 - 1e-9, "{r}");
+        }
+        assert_eq!(fine.rest.len(), fine.garment.triangles.len());
+    }
 }
