@@ -18,6 +18,7 @@ macro_rules! say_raw {
 
 mod run;
 mod scene;
+mod skin_garment;
 mod slice;
 mod table1;
 
