@@ -2,6 +2,7 @@
 
 mod run;
 mod scene;
+mod shell;
 mod slice;
 mod table1;
 
@@ -90,7 +91,7 @@ fn real_main() -> Result<()> {
         Some(Command::Check { scene }) => {
             let s = scene::Scene::load(&scene)?;
             let body = run::build_body(&s)?;
-            let (cloth, fit) = run::build_cloth(&s, &body)?;
+            let (cloth, fit, shell) = run::build_cloth_fitted(&s, &body)?;
             println!(
                 "{}: ok — {} tets, {} skin vertices ({} free), {} cloth vertices",
                 scene.display(),
@@ -108,6 +109,18 @@ fn real_main() -> Result<()> {
                     f.generated_radius_m,
                     f.centre,
                     f.fit_in_initial_scale
+                );
+            }
+            if let Some(f) = shell {
+                println!(
+                    "fitted shell: {} vertices, {} pushed out to {:.4} m off the skin (max push \
+                     {:.4} m, closest before {:?} m), rest scale {:.4}",
+                    f.vertices,
+                    f.pushed_out,
+                    f.clearance_m,
+                    f.max_push_m,
+                    f.min_distance_before_m,
+                    f.rest_scale
                 );
             }
             if body.mesh.repair.changed_anything() {

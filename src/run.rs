@@ -115,6 +115,8 @@ pub struct GarmentReport {
     pub max_strain_at_m: Option<[f64; 3]>,
     /// How a fitted band was sized from the body (fitted bands only).
     pub band_fit: Option<BandFit>,
+    /// How a fitted OBJ shell was put on (`FittedObj` only).
+    pub shell_fit: Option<crate::shell::ShellFit>,
 }
 
 #[derive(Clone, Debug, Serialize, Default)]
@@ -232,9 +234,55 @@ pub fn measure_girth(
     })
 }
 
-/// Builds the garment of a scene around `body` (a fitted band is measured on its rest skin).
-pub fn build_cloth(scene: &Scene, body: &SkinBody) -> Result<(Cloth, Option<BandFit>)> {
+/// The rest skin surface of `body` (positions of its skin vertices) and its triangles.
+fn rest_skin(body: &SkinBody) -> (Vec<DVec3>, &[[u32; 3]]) {
+    let skin = body
+        .skin_vertex_ids()
+        .iter()
+        .map(|&i| body.mesh.positions[i as usize])
+        .collect();
+    (skin, body.skin_triangles())
+}
+
+/// A [`GarmentShape::FittedObj`] shell: read, subdivided, pushed outside the rest skin; sets
+/// the fit-in (from the shell as shipped to `(1 − tightness) × size_factor`) unless given.
+fn fitted_obj(
+    scene: &Scene,
+    body: &SkinBody,
+    params: &mut cloth_sim::ClothParams,
+    path: &Path,
+    tightness: f64,
+    subdivide: u32,
+    fit_in_duration: f64,
+) -> Result<(Garment, crate::shell::ShellFit)> {
+    let mut g = Garment::from_obj(path).context("in `garment.shape`")?;
+    g.placement = scene.garment.placement;
+    let mut g = crate::shell::subdivide(g, subdivide)?;
+    let (skin, tris) = rest_skin(body);
+    let clearance = 1.5 * scene.thickness(&scene.fabric()?);
+    let mut fit = crate::shell::push_outside(&mut g, &skin, tris, clearance)?;
+    let target = (1.0 - tightness) * params.size_factor;
+    // rest_scale(t) = size_factor × ramp(t): the ramp starts at 1/target so that the rest
+    // scale (and the initial positions' scale) is 1 at t = 0: the shell as shipped.
+    params.size_factor = target;
+    if params.fit_in.is_none() {
+        params.fit_in = Some(cloth_sim::FitIn {
+            initial_scale: 1.0 / target,
+            duration: fit_in_duration,
+        });
+    }
+    fit.rest_scale = target;
+    Ok((g, fit))
+}
+
+/// Builds the garment of a scene around `body` (a fitted band is measured on its rest skin),
+/// with how a fitted band was sized and how a [`GarmentShape::FittedObj`] shell was put on.
+pub fn build_cloth_fitted(
+    scene: &Scene,
+    body: &SkinBody,
+) -> Result<(Cloth, Option<BandFit>, Option<crate::shell::ShellFit>)> {
     let g = &scene.garment;
+    let mut shell_fit = None;
     let res = g.resolution;
     let pl = g.placement;
     let mut params = g.params;
@@ -388,12 +436,27 @@ pub fn build_cloth(scene: &Scene, body: &SkinBody) -> Result<(Cloth, Option<Band
             g.placement = pl;
             g
         }),
+        GarmentShape::FittedObj {
+            path,
+            tightness,
+            subdivide,
+            fit_in_duration,
+        } => {
+            let (garment, fit) = fitted_obj(
+                scene,
+                body,
+                &mut params,
+                path,
+                *tightness,
+                *subdivide,
+                *fit_in_duration,
+            )?;
+            shell_fit = Some(fit);
+            Ok(garment)
+        }
     }
     .context("in `garment.shape`")?;
-    let garment = match g.clip_below {
-        Some(h) => clip_garment(garment, h)?,
-        None => garment,
-    };
+    let garment = crate::shell::clip_range(garment, g.clip_below, g.clip_above)?;
     let fabric = scene.fabric()?;
     let mut b = ClothBuilder::new(garment.clone(), fabric).params(params);
     if g.pin_suggested {
@@ -409,57 +472,14 @@ pub fn build_cloth(scene: &Scene, body: &SkinBody) -> Result<(Cloth, Option<Band
             motion: h.motion.clone(),
         });
     }
-    Ok((b.build().context("building the garment")?, fit))
+    Ok((b.build().context("building the garment")?, fit, shell_fit))
 }
 
 /// Drops the triangles with a vertex lower than `h` (along the placement axis, from its
 /// centre) and the vertices no triangle uses; seams and pins are remapped.
+#[cfg(test)]
 fn clip_garment(g: Garment, h: f64) -> Result<Garment> {
-    let a = g.placement.axis.normalize_or_zero();
-    let c = g.placement.centre;
-    let keep_v: Vec<bool> = g.positions.iter().map(|p| (*p - c).dot(a) >= h).collect();
-    let tris: Vec<[u32; 3]> = g
-        .triangles
-        .iter()
-        .copied()
-        .filter(|t| t.iter().all(|&i| keep_v[i as usize]))
-        .collect();
-    if tris.is_empty() {
-        bail!("`garment.clip_below` = {h} m removes the whole garment");
-    }
-    let mut map = vec![u32::MAX; g.positions.len()];
-    let mut positions = Vec::new();
-    let mut pattern = g.pattern.as_ref().map(|_| Vec::new());
-    for t in &tris {
-        for &i in t {
-            if map[i as usize] == u32::MAX {
-                map[i as usize] = positions.len() as u32;
-                positions.push(g.positions[i as usize]);
-                if let (Some(out), Some(src)) = (pattern.as_mut(), g.pattern.as_ref()) {
-                    out.push(src[i as usize]);
-                }
-            }
-        }
-    }
-    let remap = |i: u32| map[i as usize];
-    Ok(Garment {
-        triangles: tris.iter().map(|t| t.map(remap)).collect(),
-        seams: g
-            .seams
-            .iter()
-            .filter(|s| s.iter().all(|&i| map[i as usize] != u32::MAX))
-            .map(|s| s.map(remap))
-            .collect(),
-        suggested_pins: g
-            .suggested_pins
-            .iter()
-            .map(|&i| map[i as usize])
-            .filter(|&i| i != u32::MAX)
-            .collect(),
-        positions,
-        pattern,
-        ..g
-    })
+    crate::shell::clip_range(g, Some(h), None)
 }
 
 fn skin_surface(body: &SkinBody, x: &[DVec3]) -> Vec<DVec3> {
@@ -477,7 +497,7 @@ pub fn run(
     stop: Arc<AtomicBool>,
 ) -> Result<Report> {
     let body = build_body(scene)?;
-    let (cloth, band_fit) = build_cloth(scene, &body)?;
+    let (cloth, band_fit, shell_fit) = build_cloth_fitted(scene, &body)?;
     let fabric = scene.fabric()?;
     let thickness = scene.thickness(&fabric);
     let params = ContactParams {
@@ -692,6 +712,7 @@ pub fn run(
         },
         max_seam_gap_m: cloth.max_seam_gap(),
         band_fit,
+        shell_fit,
         max_sink_m: None,
         mean_sink_m: None,
     };

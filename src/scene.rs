@@ -138,6 +138,11 @@ pub struct GarmentSpec {
     /// Default: keep everything.
     #[serde(default)]
     pub clip_below: Option<f64>,
+    /// Keep only the part of the garment below this height along the placement axis, m,
+    /// measured from the placement centre (e.g. cut a bodysuit shell at the waist). Default:
+    /// keep everything. With `clip_below`, the garment between the two.
+    #[serde(default)]
+    pub clip_above: Option<f64>,
 }
 
 fn default_ease() -> f64 {
@@ -206,6 +211,29 @@ pub enum GarmentShape {
     Bra(BraSize),
     /// An OBJ garment (rest shape from its geometry), path relative to the scene file.
     Obj(PathBuf),
+    /// An OBJ shell that fits the body as shipped (e.g. MakeHuman's tights helper, a few mm
+    /// off the skin), made tight intrinsically: the rest metric of every triangle is its own
+    /// geometry times `(1 − tightness)` (times `params.size_factor`), not the shell scaled
+    /// about a point. It is put on from the shell as shipped: the fit-in ramps the rest scale
+    /// from 1 down to that over `fit_in_duration` (unless `params.fit_in` is given), and any
+    /// vertex inside the skin or closer than 1.5 × the contact thickness is first pushed out
+    /// along the skin normal (counted in `report.garment.shell_fit`).
+    FittedObj {
+        /// The OBJ, relative to the scene file.
+        path: PathBuf,
+        /// How much smaller than the shell the rest metric is, in [0, 0.5).
+        tightness: f64,
+        /// Midpoint subdivision levels of the shell's triangles, 0–2 (default 0).
+        #[serde(default)]
+        subdivide: u32,
+        /// Fit-in duration, s (default 0.5).
+        #[serde(default = "default_fit_in_duration")]
+        fit_in_duration: f64,
+    },
+}
+
+fn default_fit_in_duration() -> f64 {
+    0.5
 }
 
 /// A fabric preset or explicit values.
@@ -328,7 +356,9 @@ impl Scene {
                 }
             }
         }
-        if let GarmentShape::Obj(p) = &mut scene.garment.shape {
+        if let GarmentShape::Obj(p) | GarmentShape::FittedObj { path: p, .. } =
+            &mut scene.garment.shape
+        {
             if p.is_relative() {
                 *p = base.join(&*p);
             }
@@ -428,6 +458,29 @@ impl Scene {
             }
             if !(0.0..0.5).contains(&clearance) {
                 bail!("field `garment.shape.clearance` = {clearance}: use a gap in [0, 0.5) m");
+            }
+        }
+        if let GarmentShape::FittedObj {
+            tightness,
+            subdivide,
+            fit_in_duration,
+            ..
+        } = self.garment.shape
+        {
+            if !(0.0..0.5).contains(&tightness) {
+                bail!(
+                    "field `garment.shape.tightness` = {tightness}: use a fraction in [0, 0.5) \
+                     (0.07 = rest metric 7 % smaller than the shell)"
+                );
+            }
+            if subdivide > 2 {
+                bail!(
+                    "field `garment.shape.subdivide` = {subdivide}: use 0 to 2 levels (each \
+                     multiplies the shell's triangles by 4)"
+                );
+            }
+            if !(fit_in_duration > 0.0 && fit_in_duration < 100.0) {
+                bail!("field `garment.shape.fit_in_duration` = {fit_in_duration}: use (0, 100) s");
             }
         }
         self.body
