@@ -43,6 +43,8 @@ const ROWS: &[(&str, &str)] = &[
         "skirt (some regions): 15951 tets, 4.1 FPS, 67 / 8 / 25 %",
     ),
     ("scenes/human-belt.ron", "-"),
+    // MakeHuman male, tights (paper Fig. 6: trousers; no Table 1 row).
+    ("scenes/human-tights.ron", "-"),
 ];
 
 fn machine() -> String {

@@ -155,3 +155,55 @@ fn rigid_baseline_does_not_deform() {
             > 0
     );
 }
+
+/// Fig. 6 on the MakeHuman male figure: the tights helper shell, cut waist to knees and made
+/// 12 % smaller intrinsically, put on from the shell as shipped (nothing starts inside the
+/// skin), still holds the hips and thighs at the end, compresses the soft tissue (the rigid
+/// run's garment does not sink), without penetration and keeping the tissue volume.
+#[test]
+fn human_tights_compress_the_buttocks() {
+    let r = report("scenes/human-tights.ron", None, &[]);
+    let f = |a: &str, b: &str| r[a][b].as_f64().expect("number");
+    let t = f("contact", "cloth_thickness_m");
+    let tets = r["tets"].as_u64().expect("tets");
+    assert!(
+        (11_000..=41_000).contains(&tets),
+        "paper range 11k-41k: {tets}"
+    );
+    let fit = &r["garment"]["shell_fit"];
+    assert!(fit["max_push_m"].as_f64().expect("push") < 0.005, "{fit}");
+    assert!(
+        r["contact"]["contacts_last_step"]
+            .as_u64()
+            .expect("contacts")
+            > 500,
+        "{r}"
+    );
+    assert!(
+        r["rigid_baseline"]["contacts_last_step"]
+            .as_u64()
+            .expect("contacts")
+            > 500,
+        "{r}"
+    );
+    assert!(f("contact", "max_penetration_any_step_m") <= 0.1 * t, "{r}");
+    assert!(f("volume", "total_change_rel").abs() < 0.01, "{r}");
+    // The rigid body is not squeezed; the soft one is, and the garment sinks into it.
+    assert!(f("rigid_baseline", "max_sink_m") < 1e-5, "{r}");
+    assert!(f("skin", "max_indentation_m") > 3e-4, "{r}");
+    assert!(f("garment", "max_sink_m") > 10.0 * f("rigid_baseline", "max_sink_m"));
+    // Tight: stretched on average, with pressure on the buttocks.
+    assert!(f("garment", "mean_strain") > 0.02, "{r}");
+    assert!(f("contact", "p95_pressure_kpa") > 0.1, "{r}");
+    let files = r["files"].as_array().expect("files");
+    for want in [
+        "garment.png",
+        "garment_rigid.png",
+        "garment_sink.png",
+        "displacement.png",
+        "pressure.png",
+        "strain.png",
+    ] {
+        assert!(files.iter().any(|f| f == want), "{want} missing: {files:?}");
+    }
+}
