@@ -1,6 +1,6 @@
 //! End-to-end tests of the `snug` binary on real scenes.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn snug() -> Command {
@@ -138,5 +138,35 @@ fn check_rejects_absurd_parameters_and_missing_meshes() {
     let o = snug().arg("check").arg(&f).output().expect("run");
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("nope1.obj"), "{err}");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// A fitted shell with a clip range that keeps no triangle, or an absurd tightness, is
+/// refused by `snug check` with the field named.
+#[test]
+fn check_rejects_an_empty_clip_and_a_bad_shell_tightness() {
+    let d = tmp("shell");
+    std::fs::create_dir_all(&d).expect("dir");
+    let f = d.join("s.ron");
+    let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
+    let base = std::fs::read_to_string("scenes/human-tights.ron")
+        .expect("scene")
+        .replace("../assets", &assets.display().to_string());
+    let empty = base.replace("clip_below: Some(-0.42)", "clip_below: Some(0.8)");
+    std::fs::write(
+        &f,
+        empty.replace("clip_above: Some(0.20)", "clip_above: Some(0.9)"),
+    )
+    .expect("write");
+    let o = snug().arg("check").arg(&f).output().expect("run");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("clip_above") && err.contains("no triangle"),
+        "{err}"
+    );
+    std::fs::write(&f, base.replace("tightness: 0.12", "tightness: 0.7")).expect("write");
+    let o = snug().arg("check").arg(&f).output().expect("run");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("tightness"), "{err}");
     let _ = std::fs::remove_dir_all(&d);
 }
