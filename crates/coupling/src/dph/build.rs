@@ -1,6 +1,6 @@
 //! Top-down construction: input checks, edge adjacency, median split along the longest axis.
 
-use super::{Aabb, Dph, DphError, LEAF, Leaf, NONE, Node, PrismBand};
+use super::{Aabb, Dph, DphError, LEAF, Leaf, NONE, Node, Packet, PrismBand, WIDTH};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -156,6 +156,18 @@ impl Dph {
         let mut nodes = Vec::with_capacity(triangles.len() / 2 + 1);
         let mut leaves = Vec::with_capacity(triangles.len());
         let root = build_node(&mut nodes, &mut leaves, &mut order, &boxes, &centroids);
+        let mut packet_count = 0;
+        for node in &mut nodes {
+            for k in 0..WIDTH {
+                if node.child[k] != NONE && node.child[k] & LEAF != 0 {
+                    node.leaf_mask |= 1 << k;
+                }
+            }
+            if node.leaf_mask != 0 {
+                node.packet = packet_count;
+                packet_count += 1;
+            }
+        }
 
         let all = boxes.iter().fold(Aabb::EMPTY, |a, b| a.union(*b));
         let scale = (all.max - all.min).length() + band.d_out + band.d_in;
@@ -166,6 +178,9 @@ impl Dph {
             neighbors: edge_neighbors(triangles),
             positions: positions.to_vec(),
             nodes,
+            packets: vec![Packet::EMPTY; packet_count as usize],
+            packet_origin: DVec3::ZERO,
+            packet_limits: [0.0; 3],
             root,
             root_box: Aabb::EMPTY,
             leaves,
@@ -181,8 +196,11 @@ impl Dph {
 }
 
 /// Appends the subtree over `order` in depth-first order (parent before children) and
-/// returns its reference (inner node index or `LEAF | leaf index`). Each inner node takes
-/// two levels of median splits, so it has up to four children.
+/// returns its reference (inner node index or `LEAF | leaf index`). A node over at most
+/// [`WIDTH`] triangles holds them all as leaf slots (a *bottom* node, whose slots are tested
+/// together through its [`Packet`]); a larger node takes two levels of median splits, so it
+/// has up to four children. The splits keep subtree sizes multiples of [`WIDTH`], so
+/// bottom nodes are full except for at most one per split.
 fn build_node(
     nodes: &mut Vec<Node>,
     leaves: &mut Vec<Leaf>,
@@ -200,11 +218,21 @@ fn build_node(
     }
     let index = nodes.len();
     nodes.push(Node::EMPTY);
+    if order.len() <= WIDTH {
+        for (k, &triangle) in order.iter().enumerate() {
+            nodes[index].child[k] = LEAF | leaves.len() as u32;
+            leaves.push(Leaf {
+                triangle,
+                ..Leaf::default()
+            });
+        }
+        return index as u32;
+    }
     let (left, right) = median_split(order, boxes, centroids);
     let mut groups: [&mut [u32]; 4] = [&mut [], &mut [], &mut [], &mut []];
     let mut count = 0;
     for half in [left, right] {
-        if half.len() >= 2 {
+        if half.len() > WIDTH {
             let (a, b) = median_split(half, boxes, centroids);
             groups[count] = a;
             groups[count + 1] = b;
@@ -221,8 +249,9 @@ fn build_node(
     index as u32
 }
 
-/// Median split of `order` (at least two triangles) on centroids along the longest side of
-/// the triangles' enclosing box.
+/// Split of `order` (more than [`WIDTH`] triangles) on centroids along the longest side of
+/// the triangles' enclosing box, at the multiple of [`WIDTH`] nearest to the median (so
+/// both sides are non-empty).
 fn median_split<'a>(
     order: &'a mut [u32],
     boxes: &[Aabb],
@@ -239,7 +268,7 @@ fn median_split<'a>(
     } else {
         2
     };
-    let mid = order.len() / 2;
+    let mid = (order.len() + WIDTH) / (2 * WIDTH) * WIDTH;
     order.select_nth_unstable_by(mid, |&a, &b| {
         centroids[a as usize][axis]
             .total_cmp(&centroids[b as usize][axis])

@@ -333,6 +333,11 @@ pub(crate) struct Node {
     pub(crate) max: [[f32; WIDTH]; 3],
     /// The children.
     pub(crate) child: [u32; WIDTH],
+    /// Bit `k` is set iff slot `k` holds a leaf.
+    pub(crate) leaf_mask: u32,
+    /// Index of this node's [`Packet`] (the prism planes of its leaf slots), or [`NONE`]
+    /// if it has no leaf slot.
+    pub(crate) packet: u32,
 }
 
 impl Node {
@@ -341,6 +346,8 @@ impl Node {
         min: [[f32::INFINITY; WIDTH]; 3],
         max: [[f32::NEG_INFINITY; WIDTH]; 3],
         child: [NONE; WIDTH],
+        leaf_mask: 0,
+        packet: NONE,
     };
 
     /// Bit `k` is set iff `p` (already rounded to `f32`) lies in the box of slot `k`.
@@ -428,6 +435,57 @@ pub(crate) fn round_up(x: f64) -> f32 {
     if f64::from(f) < x { -next_down(-f) } else { f }
 }
 
+/// The prism planes of a node's leaf slots in `f32`, relative to [`Dph`]'s packet origin,
+/// in structure-of-arrays form: `planes[j][c][k]` is coefficient `c` (`n_x`, `n_y`, `n_z`,
+/// offset) of plane `j` (0 the face, 1 to 3 the sides) of slot `k`. A conservative filter
+/// (see [`Packet::contains_mask`]) in front of the exact `f64` test; four cache lines decide
+/// all four slots without touching the leaf records. An unused slot has a zero face normal
+/// and offset −∞, so it never passes.
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
+pub(crate) struct Packet {
+    pub(crate) planes: [[[f32; WIDTH]; 4]; 4],
+}
+
+impl Packet {
+    /// A packet with all slots unused.
+    pub(crate) const EMPTY: Self = {
+        let mut planes = [[[0.0; WIDTH]; 4]; 4];
+        planes[0][3] = [f32::NEG_INFINITY; WIDTH];
+        Self { planes }
+    };
+
+    /// Stores plane `j` of slot `k`: `normal · (x − origin) = offset − normal · origin`.
+    pub(crate) fn set_plane(&mut self, j: usize, k: usize, plane: &Plane, origin: DVec3) {
+        let n = plane.normal;
+        let o = plane.offset - n.dot(origin);
+        self.planes[j][0][k] = n.x as f32;
+        self.planes[j][1][k] = n.y as f32;
+        self.planes[j][2][k] = n.z as f32;
+        self.planes[j][3][k] = o as f32;
+    }
+
+    /// Bit `k` is set if `q = p − origin` (rounded to `f32`) may lie in slot `k`'s prism:
+    /// its face height is within `[−lim[1], lim[0]]` and every side value is at most
+    /// `lim[2]`. The limits include a bound of the `f32` rounding errors, so every point
+    /// that passes the exact `f64` test passes this one.
+    #[inline(always)]
+    pub(crate) fn contains_mask(&self, q: [f32; 3], lim: [f32; 3]) -> u32 {
+        let eval = |j: usize, k: usize| {
+            let c = &self.planes[j];
+            c[0][k] * q[0] + c[1][k] * q[1] + c[2][k] * q[2] - c[3][k]
+        };
+        let mut mask = 0;
+        for k in 0..WIDTH {
+            let h = eval(0, k);
+            let s = eval(1, k).max(eval(2, k)).max(eval(3, k));
+            let ok = (h <= lim[0]) & (h >= -lim[1]) & (s <= lim[2]);
+            mask |= u32::from(ok) << k;
+        }
+        mask
+    }
+}
+
 /// A plane `normal · x = offset`.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct Plane {
@@ -468,6 +526,12 @@ pub struct Dph {
     positions: Vec<DVec3>,
     /// Inner nodes in depth-first order (a parent before its children).
     nodes: Vec<Node>,
+    /// `f32` prism planes of the nodes with leaf slots ([`Node::packet`]).
+    packets: Vec<Packet>,
+    /// Origin of the packets' coordinates (centre of the hierarchy's box, set at refit).
+    packet_origin: DVec3,
+    /// Limits of [`Packet::contains_mask`]: outer cap, inner cap, sides (set at refit).
+    packet_limits: [f32; 3],
     /// The root reference (an inner node, or a leaf for a one-triangle surface).
     root: u32,
     /// The box of the whole hierarchy.

@@ -215,29 +215,37 @@ impl Dph {
             // Rounding to nearest is monotone, so the outward-rounded f32 boxes still
             // contain the rounded point whenever the exact box contains `p`.
             let pf = [p.x as f32, p.y as f32, p.z as f32];
+            let o = self.packet_origin;
+            let q = [(p.x - o.x) as f32, (p.y - o.y) as f32, (p.z - o.z) as f32];
+            let lim = self.packet_limits;
             // Median splits keep the depth ≤ 17 for n < 2^31; each level pushes ≤ 3.
             let mut stack = [0u32; 64];
             let mut sp = 0usize;
             let mut cur = self.root;
             loop {
                 let node = &self.nodes[cur as usize];
-                let mut mask = node.contains_mask(pf);
-                let mut next = NONE;
-                while mask != 0 {
-                    let k = mask.trailing_zeros() as usize;
-                    mask &= mask - 1;
-                    let c = node.child[k];
-                    if c & LEAF != 0 {
-                        self.test_leaf(c & !LEAF, p, caps, &mut best_d2, &mut best);
-                    } else if next == NONE {
-                        next = c;
-                    } else {
-                        stack[sp] = c;
-                        sp += 1;
+                let inside = node.contains_mask(pf);
+                let leaf_hits = inside & node.leaf_mask;
+                if leaf_hits != 0 {
+                    // The f32 prism filter of all leaf slots at once; only its survivors
+                    // are tested exactly.
+                    let mut m =
+                        leaf_hits & self.packets[node.packet as usize].contains_mask(q, lim);
+                    while m != 0 {
+                        let k = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        self.test_leaf(node.child[k] & !LEAF, p, caps, &mut best_d2, &mut best);
                     }
                 }
-                if next != NONE {
-                    cur = next;
+                let mut inner = inside & !node.leaf_mask;
+                if inner != 0 {
+                    cur = node.child[inner.trailing_zeros() as usize];
+                    inner &= inner - 1;
+                    while inner != 0 {
+                        stack[sp] = node.child[inner.trailing_zeros() as usize];
+                        sp += 1;
+                        inner &= inner - 1;
+                    }
                     continue;
                 }
                 if sp == 0 {

@@ -34,6 +34,9 @@ impl Dph {
             neighbors,
             positions,
             nodes,
+            packets,
+            packet_origin,
+            packet_limits,
             root,
             root_box,
             leaves,
@@ -91,7 +94,13 @@ impl Dph {
                 .for_each(leaf_pass);
         }
 
-        // 3. Inner nodes in reverse depth-first order: children before parents.
+        // 3. Packet origin: the centre of all leaf boxes.
+        let all = leaf_boxes.iter().fold(Aabb::EMPTY, |a, b| a.union(*b));
+        let origin = (all.min + all.max) * 0.5;
+        *packet_origin = origin;
+
+        // 4. Inner nodes in reverse depth-first order: children before parents; the
+        // packets of the leaf slots on the way.
         for i in (0..nodes.len()).rev() {
             for k in 0..WIDTH {
                 let c = nodes[i].child[k];
@@ -99,7 +108,14 @@ impl Dph {
                     continue;
                 }
                 if c & LEAF != 0 {
-                    nodes[i].set_slot_box(k, leaf_boxes[(c & !LEAF) as usize]);
+                    let li = (c & !LEAF) as usize;
+                    nodes[i].set_slot_box(k, leaf_boxes[li]);
+                    let leaf = &leaves[li];
+                    let packet = &mut packets[nodes[i].packet as usize];
+                    packet.set_plane(0, k, &leaf.face, origin);
+                    for (j, side) in leaf.sides.iter().enumerate() {
+                        packet.set_plane(j + 1, k, side, origin);
+                    }
                 } else {
                     let [lo, hi] = nodes[c as usize].union_f32();
                     let node = &mut nodes[i];
@@ -122,6 +138,21 @@ impl Dph {
                 }
             })
         };
+
+        // 5. Limits of the packet filter. Every queried point and every vertex lies in the
+        // root box, so |p − origin| ≤ r. The f32 evaluation of a unit-normal plane at such a
+        // point, with rounded coefficients and point, errs by at most about
+        // 16 · 2⁻²⁴ · r ≈ 1e-6 · r; the slack is four times that.
+        let r = (root_box.max - origin)
+            .abs()
+            .max((root_box.min - origin).abs())
+            .length();
+        let slack = 4e-6 * r + tol;
+        *packet_limits = [
+            super::round_up(band.d_out + slack),
+            super::round_up(band.d_in + slack),
+            super::round_up(slack),
+        ];
     }
 }
 

@@ -833,3 +833,74 @@ fn outward_rounding_to_f32() {
         assert!(f64::from(hi) - f64::from(lo) <= x.abs() * 1.2e-7 + 3e-45 || x.abs() > 3e38);
     }
 }
+
+/// The `f32` packet filter never rejects a slot whose exact `f64` prism test passes, also
+/// for points just on the planes (the slack covers the rounding), after a refit too.
+#[test]
+fn packet_filter_is_conservative() {
+    for (surface, band, scale) in [
+        (
+            icosphere(3, 0.04),
+            PrismBand::new(0.005, 0.005).expect("band"),
+            1.0,
+        ),
+        (
+            cross_with_slot(),
+            PrismBand::new(0.004, 0.004).expect("band"),
+            1.0,
+        ),
+        (
+            icosphere(2, 0.1),
+            PrismBand::new(0.005, 0.01).expect("band"),
+            30.0,
+        ),
+    ] {
+        let positions: Vec<DVec3> = surface.0.iter().map(|&p| p * scale).collect();
+        let surface = (positions, surface.1);
+        let mut dph = Dph::build(&surface.0, &surface.1, band).expect("build");
+        dph.refit(&deform(&surface.0, 0.002, 0.05)).expect("refit");
+        let mut pts = sample_points(&surface, band, 3000, 0, false, 5);
+        // Points exactly on side planes and caps (the filter's hardest cases).
+        let mut rng = Rng(9);
+        for leaf in dph.leaves.iter().take(500) {
+            let [a, b, c] = leaf.verts;
+            let (u, v) = (rng.unit() * 0.5, rng.unit() * 0.5);
+            let x = a + u * (b - a) + v * (c - a);
+            pts.push(x + band.d_out * leaf.face.normal);
+            pts.push(x - band.d_in * leaf.face.normal);
+            for side in &leaf.sides {
+                pts.push(x - side.eval(x) * side.normal);
+            }
+        }
+        let (caps, tol) = ([band.d_out + dph.tol, band.d_in + dph.tol], dph.tol);
+        let o = dph.packet_origin;
+        let mut exact_passes = 0;
+        for p in &pts {
+            let q = [(p.x - o.x) as f32, (p.y - o.y) as f32, (p.z - o.z) as f32];
+            for node in &dph.nodes {
+                if node.packet == NONE {
+                    continue;
+                }
+                let m = dph.packets[node.packet as usize].contains_mask(q, dph.packet_limits);
+                for k in 0..WIDTH {
+                    if node.leaf_mask & (1 << k) == 0 {
+                        continue;
+                    }
+                    let leaf = &dph.leaves[(node.child[k] & !LEAF) as usize];
+                    let h = leaf.face.eval(*p);
+                    let exact = h <= caps[0]
+                        && h >= -caps[1]
+                        && leaf.sides.iter().all(|s| s.eval(*p) <= tol);
+                    if exact {
+                        exact_passes += 1;
+                        assert!(
+                            m & (1 << k) != 0,
+                            "filter rejected a containing prism at {p}"
+                        );
+                    }
+                }
+            }
+        }
+        assert!(exact_passes > pts.len() / 2);
+    }
+}

@@ -8,7 +8,7 @@ impl Dph {
     /// children follow their parent, unused child slots have empty boxes, every inner box
     /// contains its children's boxes, every leaf box
     /// contains its triangle and its prism's corners (clipped to the band box, see the
-    /// module docs), every leaf's corner positions match the stored positions, and every
+    /// module docs), leaf masks and packet indices match the children, every leaf's corner positions match the stored positions, and every
     /// triangle appears in exactly one leaf.
     ///
     /// # Errors
@@ -38,6 +38,18 @@ impl Dph {
                     return bad(i, "node reached twice");
                 }
                 let node = &self.nodes[i];
+                let leaf_mask = (0..WIDTH).fold(0, |m, k| {
+                    let c = node.child[k];
+                    m | (u32::from(c != NONE && c & LEAF != 0) << k)
+                });
+                if node.leaf_mask != leaf_mask {
+                    return bad(i, "leaf mask does not match the children");
+                }
+                if (leaf_mask != 0) != (node.packet != NONE)
+                    || (node.packet != NONE && node.packet as usize >= self.packets.len())
+                {
+                    return bad(i, "packet index is missing or out of range");
+                }
                 let mut used = 0;
                 for k in 0..WIDTH {
                     let child_box = node.slot_box(k);
