@@ -471,16 +471,28 @@ impl Packet {
     /// that passes the exact `f64` test passes this one.
     #[inline(always)]
     pub(crate) fn contains_mask(&self, q: [f32; 3], lim: [f32; 3]) -> u32 {
-        let eval = |j: usize, k: usize| {
-            let c = &self.planes[j];
-            c[0][k] * q[0] + c[1][k] * q[1] + c[2][k] * q[2] - c[3][k]
-        };
-        let mut mask = 0;
+        #[inline(always)]
+        fn fmax(a: f32, b: f32) -> f32 {
+            if a > b { a } else { b }
+        }
+        // Lane-wise, like `Node::contains_mask`, so that it compiles to packed instructions:
+        // d ≤ 0 iff h ≤ lim[0], h ≥ −lim[1] and every side value ≤ lim[2] (exact signs of
+        // IEEE differences; an unused slot gives h = +∞).
+        let mut v = [[0.0f32; WIDTH]; 4];
+        for (vj, c) in v.iter_mut().zip(&self.planes) {
+            for k in 0..WIDTH {
+                vj[k] = c[0][k] * q[0] + c[1][k] * q[1] + c[2][k] * q[2] - c[3][k];
+            }
+        }
+        let mut d = [0.0f32; WIDTH];
         for k in 0..WIDTH {
-            let h = eval(0, k);
-            let s = eval(1, k).max(eval(2, k)).max(eval(3, k));
-            let ok = (h <= lim[0]) & (h >= -lim[1]) & (s <= lim[2]);
-            mask |= u32::from(ok) << k;
+            let h = v[0][k];
+            let s = fmax(fmax(v[1][k], v[2][k]), v[3][k]);
+            d[k] = fmax(fmax(h - lim[0], -lim[1] - h), s - lim[2]);
+        }
+        let mut mask = 0;
+        for (k, &dk) in d.iter().enumerate() {
+            mask |= u32::from(dk <= 0.0) << k;
         }
         mask
     }

@@ -140,27 +140,21 @@ pub fn closest_point_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> Clos
 const SORT_MIN: usize = 2048;
 
 /// Smallest parallel work item of [`Dph::query_batch`].
-const BATCH_CHUNK: usize = 256;
+const BATCH_CHUNK: usize = 512;
 
-/// Cells per axis of the batch bucketing grid (a power of two).
-const AXIS_CELLS: u32 = 16;
+/// Bits of the batch bucketing key: `2^BUCKET_BITS` buckets, shared out between the axes
+/// so that the cells are about cubic (an axis twice as long gets one bit more).
+const BUCKET_BITS: u32 = 14;
 
-/// Buckets of the batch bucketing (`AXIS_CELLS³`).
-const BUCKETS: usize = (AXIS_CELLS * AXIS_CELLS * AXIS_CELLS) as usize;
-
-/// Interleaves the low four bits of `x`, `y`, `z` (Morton order).
-fn morton3(x: u32, y: u32, z: u32) -> u32 {
-    let spread = |v: u32| {
-        let v = v & 0xF;
-        (v & 1) | ((v & 2) << 2) | ((v & 4) << 4) | ((v & 8) << 6)
-    };
-    spread(x) | (spread(y) << 1) | (spread(z) << 2)
-}
+/// Buckets of the batch bucketing.
+const BUCKETS: usize = 1 << BUCKET_BITS;
 
 /// Reused buffers of [`Dph::query_batch`].
 #[derive(Default)]
 struct BatchScratch {
     keys: Vec<u32>,
+    /// Per axis, the key bits of each cell coordinate (Morton interleaving).
+    spread: [Vec<u32>; 3],
     count: Vec<u32>,
     order: Vec<u32>,
     results: Vec<Option<SurfaceHit>>,
@@ -409,20 +403,63 @@ impl Dph {
         });
     }
 
-    /// Fills `scratch.order` with the point indices sorted by their coarse Morton bucket
-    /// (stable, so ties keep the input order).
+    /// Fills `scratch.order` with the point indices sorted by their Morton bucket (stable,
+    /// so ties keep the input order). The root box is cut into `2^BUCKET_BITS` about cubic
+    /// cells (bits given to the longest remaining cell side first), numbered along the
+    /// Morton curve with the axes' bits interleaved from the most significant level down.
     fn bucket_order(&self, points: &[DVec3], scratch: &mut BatchScratch) {
         let BatchScratch {
-            order, keys, count, ..
+            order,
+            keys,
+            count,
+            spread,
+            ..
         } = scratch;
         let lo = self.root_box.min;
-        let scale = DVec3::splat(f64::from(AXIS_CELLS))
-            / (self.root_box.max - lo).max(DVec3::splat(1e-300));
+        let extent = (self.root_box.max - lo).max(DVec3::splat(1e-300));
+        let mut bits = [0u32; 3];
+        let mut cell = extent.to_array();
+        for _ in 0..BUCKET_BITS {
+            let a = if cell[0] >= cell[1] && cell[0] >= cell[2] {
+                0
+            } else if cell[1] >= cell[2] {
+                1
+            } else {
+                2
+            };
+            bits[a] += 1;
+            cell[a] *= 0.5;
+        }
+        // Key bit of (axis, level), from the top: levels high to low, axes in order.
+        let mut position = [[0u32; BUCKET_BITS as usize]; 3];
+        let mut next = BUCKET_BITS;
+        for level in (0..bits.iter().copied().max().unwrap_or(0)).rev() {
+            for a in 0..3 {
+                if level < bits[a] {
+                    next -= 1;
+                    position[a][level as usize] = next;
+                }
+            }
+        }
+        for a in 0..3 {
+            let table = &mut spread[a];
+            table.clear();
+            table.extend((0..1u32 << bits[a]).map(|c| {
+                (0..bits[a]).fold(0, |k, l| k | (((c >> l) & 1) << position[a][l as usize]))
+            }));
+        }
+        let cells = DVec3::new(
+            f64::from(1u32 << bits[0]),
+            f64::from(1u32 << bits[1]),
+            f64::from(1u32 << bits[2]),
+        );
+        let scale = cells / extent;
+        let top = cells - DVec3::ONE;
         keys.clear();
         keys.extend(points.iter().map(|&p| {
-            let q = ((p - lo) * scale).clamp(DVec3::ZERO, DVec3::splat(f64::from(AXIS_CELLS - 1)));
+            let q = ((p - lo) * scale).clamp(DVec3::ZERO, top);
             // NaN clamps to NaN and converts to 0.
-            morton3(q.x as u32, q.y as u32, q.z as u32)
+            spread[0][q.x as usize] | spread[1][q.y as usize] | spread[2][q.z as usize]
         }));
         count.clear();
         count.resize(BUCKETS + 1, 0);

@@ -192,7 +192,7 @@ fn compute_leaf(
             // so it points out of the triangle; it vanishes only for a fold back (n' = −n).
             let w = e.cross(n + face_normals[neighbors[k] as usize]);
             let len = w.length();
-            if len > 1e-9 { w / len } else { s }
+            if len > 1e-9 { w * (1.0 / len) } else { s }
         } else {
             s
         };
@@ -219,7 +219,7 @@ fn compute_leaf(
         let mut c = Aabb::EMPTY;
         for i in 0..3 {
             let w = m_clamped[(i + 2) % 3].cross(m_clamped[i]);
-            let w = w / w.dot(n);
+            let w = w * (1.0 / w.dot(n));
             c = c.grow(v[i] + band.d_out * w).grow(v[i] - band.d_in * w);
         }
         lo = lo.max(c.min);
@@ -256,7 +256,7 @@ pub(super) fn prism_corners(leaf: &Leaf, band: PrismBand) -> ([DVec3; 6], bool) 
         // The line through v_i shared by the side planes of edges i − 1 and i, scaled so
         // that it rises by 1 along n.
         let w = m[(i + 2) % 3].cross(m[i]);
-        let w = w / w.dot(n);
+        let w = w * (1.0 / w.dot(n));
         corners[i] = v[i] + band.d_out * w;
         corners[i + 3] = v[i] - band.d_in * w;
     }
