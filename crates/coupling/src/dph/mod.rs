@@ -375,6 +375,26 @@ impl Node {
         mask
     }
 
+    /// Bit `k` is set iff the box of slot `k` overlaps the closed box `[lo, hi]` (`f32`).
+    #[inline(always)]
+    pub(crate) fn overlap_mask(&self, lo: [f32; 3], hi: [f32; 3]) -> u32 {
+        #[inline(always)]
+        fn fmax(a: f32, b: f32) -> f32 {
+            if a > b { a } else { b }
+        }
+        let mut d = [f32::NEG_INFINITY; WIDTH];
+        for a in 0..3 {
+            for k in 0..WIDTH {
+                d[k] = fmax(fmax(d[k], self.min[a][k] - hi[a]), lo[a] - self.max[a][k]);
+            }
+        }
+        let mut mask = 0;
+        for (k, &dk) in d.iter().enumerate() {
+            mask |= u32::from(dk <= 0.0) << k;
+        }
+        mask
+    }
+
     /// The box of slot `k` (exact conversion of the stored `f32` corners).
     pub(crate) fn slot_box(&self, k: usize) -> Aabb {
         let g = |c: &[[f32; WIDTH]; 3]| {

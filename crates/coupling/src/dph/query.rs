@@ -1,6 +1,6 @@
 //! Traversal and exact point–triangle distances.
 
-use super::{Dph, LEAF, NONE, SurfaceHit};
+use super::{Dph, LEAF, NONE, Node, SurfaceHit};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -139,6 +139,10 @@ pub fn closest_point_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> Clos
 /// Smallest batch that is bucketed before querying (below, sorting costs more than it saves).
 const SORT_MIN: usize = 2048;
 
+/// Points per group of [`Dph::query_batch`] (consecutive in Morton order; one walk of the
+/// hierarchy per group, see `query_group`).
+const GROUP: usize = 16;
+
 /// Smallest parallel work item of [`Dph::query_batch`].
 const BATCH_CHUNK: usize = 512;
 
@@ -209,48 +213,131 @@ impl Dph {
             // Rounding to nearest is monotone, so the outward-rounded f32 boxes still
             // contain the rounded point whenever the exact box contains `p`.
             let pf = [p.x as f32, p.y as f32, p.z as f32];
-            let o = self.packet_origin;
-            let q = [(p.x - o.x) as f32, (p.y - o.y) as f32, (p.z - o.z) as f32];
-            let lim = self.packet_limits;
-            // Median splits keep the depth ≤ 17 for n < 2^31; each level pushes ≤ 3.
-            let mut stack = [0u32; 64];
-            let mut sp = 0usize;
-            let mut cur = self.root;
-            loop {
-                let node = &self.nodes[cur as usize];
-                let inside = node.contains_mask(pf);
-                let leaf_hits = inside & node.leaf_mask;
-                if leaf_hits != 0 {
-                    // The f32 prism filter of all leaf slots at once; only its survivors
-                    // are tested exactly.
-                    let mut m =
-                        leaf_hits & self.packets[node.packet as usize].contains_mask(q, lim);
-                    while m != 0 {
-                        let k = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        self.test_leaf(node.child[k] & !LEAF, p, caps, &mut best_d2, &mut best);
-                    }
-                }
-                let mut inner = inside & !node.leaf_mask;
-                if inner != 0 {
-                    cur = node.child[inner.trailing_zeros() as usize];
-                    inner &= inner - 1;
-                    while inner != 0 {
-                        stack[sp] = node.child[inner.trailing_zeros() as usize];
-                        sp += 1;
-                        inner &= inner - 1;
-                    }
-                    continue;
-                }
-                if sp == 0 {
-                    break;
-                }
-                sp -= 1;
-                cur = stack[sp];
-            }
+            self.visit(
+                |node| node.contains_mask(pf),
+                |_, node, mask| self.test_slots(node, mask, p, caps, &mut best_d2, &mut best),
+            );
         }
         let (t, h, cp) = best?;
         Some((t, h, cp, best_d2))
+    }
+
+    /// Depth-first walk of the inner nodes whose slots `select` picks: calls `leaf_slots`
+    /// with every visited node (index and node) and its picked leaf slots (before descending), in the order
+    /// that [`Dph::query`] uses. Needs an inner root.
+    #[inline(always)]
+    fn visit(&self, select: impl Fn(&Node) -> u32, mut leaf_slots: impl FnMut(u32, &Node, u32)) {
+        // Median splits keep the depth ≤ 17 for n < 2^31; each level pushes ≤ 3.
+        let mut stack = [0u32; 64];
+        let mut sp = 0usize;
+        let mut cur = self.root;
+        loop {
+            let node = &self.nodes[cur as usize];
+            let picked = select(node);
+            let leaf_hits = picked & node.leaf_mask;
+            if leaf_hits != 0 {
+                leaf_slots(cur, node, leaf_hits);
+            }
+            let mut inner = picked & !node.leaf_mask;
+            if inner != 0 {
+                cur = node.child[inner.trailing_zeros() as usize];
+                inner &= inner - 1;
+                while inner != 0 {
+                    stack[sp] = node.child[inner.trailing_zeros() as usize];
+                    sp += 1;
+                    inner &= inner - 1;
+                }
+                continue;
+            }
+            if sp == 0 {
+                break;
+            }
+            sp -= 1;
+            cur = stack[sp];
+        }
+    }
+
+    /// Tests the leaf slots `mask` of `node` (whose boxes contain `p`): the f32 packet
+    /// filter of all of them at once, then the exact test of its survivors.
+    #[inline(always)]
+    fn test_slots(
+        &self,
+        node: &Node,
+        mask: u32,
+        p: DVec3,
+        caps: [f64; 3],
+        best_d2: &mut f64,
+        best: &mut Option<(u32, f64, ClosestPoint)>,
+    ) {
+        let o = self.packet_origin;
+        let q = [(p.x - o.x) as f32, (p.y - o.y) as f32, (p.z - o.z) as f32];
+        let mut m = mask & self.packets[node.packet as usize].contains_mask(q, self.packet_limits);
+        while m != 0 {
+            let k = m.trailing_zeros() as usize;
+            m &= m - 1;
+            self.test_leaf(node.child[k] & !LEAF, p, caps, best_d2, best);
+        }
+    }
+
+    /// [`Dph::query`] of the points `points[order[i]]` (all inside one small region, for
+    /// example one Morton bucket) into `out[i]`: one walk collects the leaf slots whose
+    /// boxes overlap the points' box, then each point tests only those. Gives exactly the
+    /// answers of [`Dph::query`]: a point's containing leaf boxes all overlap the group's
+    /// box, and the collected slots keep the walk's order, of which each point's own walk
+    /// is a subsequence (same ties).
+    fn query_group(
+        &self,
+        points: &[DVec3],
+        order: &[u32],
+        out: &mut [Option<SurfaceHit>],
+        slots: &mut Vec<(u32, u32)>,
+    ) {
+        if self.root & LEAF != 0 {
+            for (o, &i) in out.iter_mut().zip(order) {
+                *o = self.query(points[i as usize]);
+            }
+            return;
+        }
+        let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+        for &i in order {
+            let p = points[i as usize];
+            if self.root_box.contains(p) {
+                for (a, x) in p.to_array().into_iter().enumerate() {
+                    lo[a] = lo[a].min(x as f32);
+                    hi[a] = hi[a].max(x as f32);
+                }
+            }
+        }
+        slots.clear();
+        if lo[0] <= hi[0] {
+            self.visit(
+                |node| node.overlap_mask(lo, hi),
+                |index, _, mask| slots.push((index, mask)),
+            );
+        }
+        let caps = [
+            self.band.d_out + self.tol,
+            self.band.d_in + self.tol,
+            self.tol,
+        ];
+        for (o, &i) in out.iter_mut().zip(order) {
+            let p = points[i as usize];
+            *o = if self.root_box.contains(p) {
+                let pf = [p.x as f32, p.y as f32, p.z as f32];
+                let mut best_d2 = f64::INFINITY;
+                let mut best: Option<(u32, f64, ClosestPoint)> = None;
+                for &(n, mask) in slots.iter() {
+                    let node = &self.nodes[n as usize];
+                    let m = mask & node.contains_mask(pf);
+                    if m != 0 {
+                        self.test_slots(node, m, p, caps, &mut best_d2, &mut best);
+                    }
+                }
+                best.map(|(t, h, cp)| self.finish(p, t, h, cp, best_d2))
+            } else {
+                None
+            };
+        }
     }
 
     /// Updates `best` with leaf `li` if its prism contains `p` and it is closer.
@@ -393,10 +480,12 @@ impl Dph {
             results.clear();
             results.resize(points.len(), None);
             results
-                .par_iter_mut()
-                .zip(order.par_iter())
-                .with_min_len(BATCH_CHUNK)
-                .for_each(|(r, &i)| *r = self.query(points[i as usize]));
+                .par_chunks_mut(GROUP)
+                .zip(order.par_chunks(GROUP))
+                .with_min_len(BATCH_CHUNK / GROUP)
+                .for_each_init(Vec::new, |slots, (r, o)| {
+                    self.query_group(points, o, r, slots);
+                });
             for (r, &i) in results.iter().zip(order.iter()) {
                 out[i as usize] = *r;
             }
