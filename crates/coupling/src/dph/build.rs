@@ -1,6 +1,6 @@
 //! Top-down construction: input checks, edge adjacency, median split along the longest axis.
 
-use super::{Aabb, Dph, DphError, LEAF, Leaf, NONE, Node, Packet, PrismBand, WIDTH};
+use super::{Aabb, Dph, DphError, Edge, FLIP, LEAF, Leaf, NONE, Node, Packet, PrismBand, WIDTH};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -65,9 +65,12 @@ fn check_triangle(positions: &[DVec3], t: usize, tri: [u32; 3]) -> Result<(), Dp
     Ok(())
 }
 
-/// For every triangle edge `k` (vertex `k` to `k + 1`), the triangle across it, or [`NONE`]
-/// for boundary and non-manifold edges (more than two triangles on one edge).
-pub(super) fn edge_neighbors(triangles: &[[u32; 3]]) -> Vec<[u32; 3]> {
+/// Edge adjacency: for every triangle edge `k` (vertex `k` to `k + 1`) the triangle across
+/// it, or [`NONE`] for boundary and non-manifold edges (more than two triangles on one
+/// edge); the undirected edges (each once: its first triangle's direction and, for a
+/// manifold edge, both triangles); and for every triangle edge its edge index, with
+/// [`FLIP`] set when the triangle runs the other way.
+pub(super) fn edge_table(triangles: &[[u32; 3]]) -> (Vec<[u32; 3]>, Vec<Edge>, Vec<[u32; 3]>) {
     // (lo, hi, triangle, edge) sorted by the undirected edge.
     let mut edges: Vec<(u32, u32, u32, u8)> = Vec::with_capacity(triangles.len() * 3);
     for (t, tri) in triangles.iter().enumerate() {
@@ -78,20 +81,36 @@ pub(super) fn edge_neighbors(triangles: &[[u32; 3]]) -> Vec<[u32; 3]> {
     }
     edges.sort_unstable();
     let mut neighbors = vec![[NONE; 3]; triangles.len()];
+    let mut list = Vec::with_capacity(triangles.len() * 3 / 2 + 1);
+    let mut tri_edges = vec![[NONE; 3]; triangles.len()];
     let mut i = 0;
     while i < edges.len() {
         let mut j = i + 1;
         while j < edges.len() && edges[j].0 == edges[i].0 && edges[j].1 == edges[i].1 {
             j += 1;
         }
+        let (t0, k0) = (edges[i].2 as usize, edges[i].3 as usize);
+        let (a, b) = (triangles[t0][k0], triangles[t0][(k0 + 1) % 3]);
+        let index = list.len() as u32;
+        let mut faces = [edges[i].2, NONE];
         if j - i == 2 {
             let (e0, e1) = (edges[i], edges[i + 1]);
             neighbors[e0.2 as usize][e0.3 as usize] = e1.2;
             neighbors[e1.2 as usize][e1.3 as usize] = e0.2;
+            faces[1] = e1.2;
         }
+        for e in &edges[i..j] {
+            let flip = if triangles[e.2 as usize][e.3 as usize] == a {
+                0
+            } else {
+                FLIP
+            };
+            tri_edges[e.2 as usize][e.3 as usize] = index | flip;
+        }
+        list.push(Edge { a, b, faces });
         i = j;
     }
-    neighbors
+    (neighbors, list, tri_edges)
 }
 
 /// Vertex → incident triangles in CSR form `(start, list)`.
@@ -172,10 +191,15 @@ impl Dph {
         let all = boxes.iter().fold(Aabb::EMPTY, |a, b| a.union(*b));
         let scale = (all.max - all.min).length() + band.d_out + band.d_in;
         let (fan_start, fan) = vertex_fans(positions.len(), triangles);
+        let (neighbors, edges, tri_edges) = edge_table(triangles);
         let mut dph = Self {
             band,
             triangles: triangles.to_vec(),
-            neighbors: edge_neighbors(triangles),
+            neighbors,
+            edge_dir: vec![DVec3::ZERO; edges.len()],
+            edge_half: vec![DVec3::ZERO; edges.len()],
+            edges,
+            tri_edges,
             positions: positions.to_vec(),
             nodes,
             packets: vec![Packet::EMPTY; packet_count as usize],

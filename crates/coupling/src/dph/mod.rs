@@ -313,6 +313,18 @@ impl Aabb {
     }
 }
 
+/// An undirected edge from `a` to `b` (its first triangle's direction) with its triangles
+/// (`faces[1]` is [`NONE`] unless exactly two triangles share it).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Edge {
+    pub(crate) a: u32,
+    pub(crate) b: u32,
+    pub(crate) faces: [u32; 2],
+}
+
+/// Flag of a triangle's edge reference whose direction is `b → a`.
+pub(crate) const FLIP: u32 = 1 << 31;
+
 /// Flag of a child reference that points at a leaf record instead of an inner node.
 pub(crate) const LEAF: u32 = 1 << 31;
 
@@ -555,6 +567,16 @@ pub struct Dph {
     triangles: Vec<[u32; 3]>,
     /// Triangle across edge `k` (from vertex `k` to `k + 1`), or [`NONE`].
     neighbors: Vec<[u32; 3]>,
+    /// The undirected edges, each once.
+    edges: Vec<Edge>,
+    /// Per triangle edge `k`, its index into `edges`, [`FLIP`] set if it runs `b → a`.
+    tri_edges: Vec<[u32; 3]>,
+    /// Unit direction `a → b` of every edge (refit buffer).
+    edge_dir: Vec<DVec3>,
+    /// Unit normal of every manifold edge's half-angle plane, for its first triangle's
+    /// direction (the other triangle's is its exact negation); zero where the triangle's
+    /// own perpendicular plane is used (boundary, non-manifold, folded back). Refit buffer.
+    edge_half: Vec<DVec3>,
     positions: Vec<DVec3>,
     /// Inner nodes in depth-first order (a parent before its children).
     nodes: Vec<Node>,

@@ -2,7 +2,9 @@
 //! pseudo-normals, leaf boxes, then inner boxes bottom up. Allocates nothing.
 
 use super::build::check_surface;
-use super::{Aabb, Dph, DphError, LEAF, Leaf, MAX_TILT_DEGREES, NONE, Plane, PrismBand, WIDTH};
+use super::{
+    Aabb, Dph, DphError, FLIP, LEAF, Leaf, MAX_TILT_DEGREES, NONE, Plane, PrismBand, WIDTH,
+};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -31,7 +33,11 @@ impl Dph {
         let Self {
             band,
             triangles,
-            neighbors,
+            neighbors: _,
+            edges,
+            tri_edges,
+            edge_dir,
+            edge_half,
             positions,
             nodes,
             packets,
@@ -67,14 +73,44 @@ impl Dph {
                 .for_each(normals);
         }
 
-        // 2. Leaf planes and boxes (independent per leaf).
+        // 2. Edge directions and half-angle plane normals, each edge once (short
+        // independent iterations, so the square roots and divisions overlap). A triangle
+        // running an edge the other way would compute the exact negations (−(b − a) is
+        // exact, n + n' = n' + n), so the per-triangle planes are what they always were.
         let face_normals = &*face_normals;
+        for ((edge, dir), half) in edges
+            .iter()
+            .zip(edge_dir.iter_mut())
+            .zip(edge_half.iter_mut())
+        {
+            let e = (positions[edge.b as usize] - positions[edge.a as usize]).normalize();
+            *dir = e;
+            *half = if edge.faces[1] != NONE {
+                // Half-angle plane: contains the edge and n + n'; it vanishes only for a
+                // fold back (n' = −n).
+                let w = e.cross(
+                    face_normals[edge.faces[0] as usize] + face_normals[edge.faces[1] as usize],
+                );
+                let len = w.length();
+                if len > 1e-9 {
+                    w * (1.0 / len)
+                } else {
+                    DVec3::ZERO
+                }
+            } else {
+                DVec3::ZERO
+            };
+        }
+
+        // 3. Leaf planes and boxes (independent per leaf).
+        let (edge_dir, edge_half) = (&*edge_dir, &*edge_half);
         let leaf_pass = |(leaf, bx): (&mut Leaf, &mut Aabb)| {
             let t = leaf.triangle as usize;
             *bx = compute_leaf(
                 leaf,
                 triangles[t],
-                neighbors[t],
+                tri_edges[t],
+                [edge_dir, edge_half],
                 positions,
                 face_normals,
                 band,
@@ -94,12 +130,12 @@ impl Dph {
                 .for_each(leaf_pass);
         }
 
-        // 3. Packet origin: the centre of all leaf boxes.
+        // 4. Packet origin: the centre of all leaf boxes.
         let all = leaf_boxes.iter().fold(Aabb::EMPTY, |a, b| a.union(*b));
         let origin = (all.min + all.max) * 0.5;
         *packet_origin = origin;
 
-        // 4. Inner nodes in reverse depth-first order: children before parents; the
+        // 5. Inner nodes in reverse depth-first order: children before parents; the
         // packets of the leaf slots on the way.
         for i in (0..nodes.len()).rev() {
             for k in 0..WIDTH {
@@ -139,7 +175,7 @@ impl Dph {
             })
         };
 
-        // 5. Limits of the packet filter. Every queried point and every vertex lies in the
+        // 6. Limits of the packet filter. Every queried point and every vertex lies in the
         // root box, so |p − origin| ≤ r. The f32 evaluation of a unit-normal plane at such a
         // point, with rounded coefficients and point, errs by at most about
         // 16 · 2⁻²⁴ · r ≈ 1e-6 · r; the slack is four times that.
@@ -169,10 +205,12 @@ const _: () = assert!(MAX_TILT_DEGREES == 80.0);
 /// Recomputes the leaf's planes (face plane and the three half-angle side planes, exact and
 /// unclamped) and corner positions in place, and returns its box ([`leaf_box`], fused so
 /// that edge directions are computed once).
+#[allow(clippy::too_many_arguments)]
 fn compute_leaf(
     leaf: &mut Leaf,
     tri: [u32; 3],
-    neighbors: [u32; 3],
+    tri_edges: [u32; 3],
+    [edge_dir, edge_half]: [&[DVec3]; 2],
     positions: &[DVec3],
     face_normals: &[DVec3],
     band: PrismBand,
@@ -184,18 +222,18 @@ fn compute_leaf(
     let mut m_clamped = [DVec3::ZERO; 3];
     for k in 0..3 {
         let a = v[k];
-        let e = (v[(k + 1) % 3] - a).normalize();
+        let r = tri_edges[k];
+        let i = (r & !FLIP) as usize;
+        let (e, half) = if r & FLIP == 0 {
+            (edge_dir[i], edge_half[i])
+        } else {
+            (-edge_dir[i], -edge_half[i])
+        };
         // Outward in-plane normal of the edge (CCW triangle: interior on the left).
         let s = e.cross(n);
-        let m = if neighbors[k] != NONE {
-            // Half-angle plane: contains the edge and n + n'. (e × (n + n')) · s = 1 + n·n' ≥ 0,
-            // so it points out of the triangle; it vanishes only for a fold back (n' = −n).
-            let w = e.cross(n + face_normals[neighbors[k] as usize]);
-            let len = w.length();
-            if len > 1e-9 { w * (1.0 / len) } else { s }
-        } else {
-            s
-        };
+        // The half-angle plane's normal (e × (n + n')) · s = 1 + n·n' ≥ 0 points out of the
+        // triangle; where there is none, the plane perpendicular to the triangle.
+        let m = if half == DVec3::ZERO { s } else { half };
         leaf.sides[k] = Plane {
             normal: m,
             offset: m.dot(a),
