@@ -74,23 +74,40 @@
 //! # Refit
 //!
 //! The topology is fixed, so after each skin step [`Dph::refit`] recomputes, in O(n) and
-//! without allocating, the face normals, the half-angle planes, the leaf
-//! boxes (in parallel for large surfaces) and then the inner boxes bottom up (nodes are stored in depth-first
-//! order, so a reverse sweep visits children before parents).
+//! without allocating, the face normals, the edge directions and half-angle plane normals
+//! (once per undirected edge: the second triangle of an edge takes the exact negation, so
+//! this gives bit for bit the planes a per-triangle computation would), the leaf planes
+//! and boxes (in parallel for large surfaces), and then the inner boxes and the leaf
+//! packets bottom up (nodes are stored in depth-first order, so a reverse sweep visits
+//! children before parents).
 //!
 //! # Layout
 //!
-//! The hierarchy is 4-ary (each inner node takes two levels of median splits). Inner nodes
-//! live in one flat `Vec` in depth-first order; each holds its up to four children's boxes
-//! inline, as `f32` rounded outward (so they stay conservative) in structure-of-arrays form,
-//! and four child references (inner node index, flagged leaf record index, or none). One
-//! node fetch and a few packed comparisons decide where to descend, and leaves need no node
-//! of their own. Leaf records (the five plane equations, precomputed at refit, and the three
-//! corner positions) are stored in the same depth-first order, so spatially close leaves
-//! are close in memory. A leaf is rejected by its cap planes first (one dot product), and
-//! the exact closest point is only computed for a containing prism whose height is below
-//! the best distance so far. [`Dph::query_batch`] buckets large batches along a coarse
-//! Morton curve before querying, for cache and branch-predictor coherence.
+//! The hierarchy is 4-ary (each inner node takes two levels of median splits, cut at
+//! multiples of four, and a node over at most four triangles holds them all as leaf
+//! slots, so almost all leaves sit four to a *bottom* node). Inner nodes live in one flat
+//! `Vec` in depth-first order; each holds its up to four children's boxes inline, as `f32`
+//! rounded outward (so they stay conservative) in structure-of-arrays form, and four child
+//! references (inner node index, flagged leaf record index, or none). One node fetch and a
+//! few packed comparisons decide where to descend, and leaves need no node of their own.
+//!
+//! A node with leaf slots also has a *packet*: the five prism planes of those leaves in
+//! `f32`, relative to the centre of the hierarchy's box, structure of arrays (four cache
+//! lines). The slots whose boxes contain the point are filtered by the packet, all four
+//! with packed arithmetic, against the band and side limits widened by a bound of the
+//! `f32` rounding (4·10⁻⁶ of the box's half-diagonal), so the filter never drops a prism
+//! the exact test accepts (`packet_filter_is_conservative`). Only its survivors (about one
+//! per query) touch their leaf record (the exact `f64` planes, precomputed at refit, and
+//! the three corner positions, in the same depth-first order): the exact cap and side
+//! tests, then the exact closest point for a containing prism whose height is below the
+//! best distance so far.
+//!
+//! [`Dph::query_batch`] buckets large batches along a Morton curve (2¹⁴ about cubic
+//! cells) and queries them in groups of 16 consecutive points: one walk collects, in walk
+//! order, the leaf slots whose boxes overlap the group's box, and each point then tests
+//! only those (box, packet, exact). Every leaf box containing a point overlaps the group's
+//! box, and a point's own walk visits a subsequence of the same order, so the answers are
+//! those of [`Dph::query`], ties included.
 //!
 //! # One-ring refinement (beyond the paper)
 //!

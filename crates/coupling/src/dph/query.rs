@@ -457,9 +457,10 @@ impl Dph {
     /// `out[i]` answering `points[i]`; its capacity is reused. Deterministic: every point is
     /// answered independently.
     ///
-    /// Large batches are first bucketed along a coarse Morton curve over the hierarchy's box
-    /// (a counting sort), so that consecutive queries walk nearly the same nodes and leaves
-    /// (cache and branch-predictor friendly); the answers are scattered back in input order.
+    /// Large batches are first bucketed along a Morton curve over the hierarchy's box (a
+    /// counting sort) and answered in groups of consecutive points, one walk of the
+    /// hierarchy per group (see the module docs, "Layout"); the answers, identical to
+    /// [`Dph::query`]'s, are scattered back in input order.
     pub fn query_batch(&self, points: &[DVec3], out: &mut Vec<Option<SurfaceHit>>) {
         out.clear();
         out.resize(points.len(), None);
