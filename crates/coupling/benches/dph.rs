@@ -4,11 +4,11 @@
 
 #![allow(missing_docs)]
 
-use coupling::dph::{Dph, PrismBand, brute_force_closest};
+use coupling::dph::{Dph, PrismBand, brute_force_closest, closest_point_on_triangle};
 use criterion::{Criterion, criterion_group, criterion_main};
 use glam::DVec3;
 use parry3d_f64::math::Vector as PVec;
-use parry3d_f64::query::PointQuery;
+use parry3d_f64::query::{PointQuery, PointQueryWithLocation};
 use parry3d_f64::shape::TriMesh as ParryTriMesh;
 use rayon::prelude::*;
 use std::hint::black_box;
@@ -107,24 +107,37 @@ fn bench(c: &mut Criterion) {
     .expect("parry trimesh");
 
     // Setup check: DPH and parry agree on the closest distance, and DPH with brute force.
+    // Where the two pick different triangles, the distances to both must tie (a shared
+    // edge or vertex is closest).
     let mut out = Vec::with_capacity(POINTS);
     dph.query_batch(&points, &mut out);
+    let mut other_triangle = 0;
     for (i, (p, hit)) in points.iter().zip(&out).enumerate() {
         let hit = hit.expect("every sample is inside the band");
-        let proj = parry.project_local_point(pv(*p), false);
+        let (proj, (tri, _)) = parry.project_local_point_and_get_location(pv(*p), false);
         let d_parry = (proj.point - pv(*p)).length();
         assert!(
             (hit.signed_distance.abs() - d_parry).abs() < 1e-9,
             "point {i}: dph {} vs parry {d_parry}",
             hit.signed_distance
         );
+        if tri != hit.triangle {
+            other_triangle += 1;
+            let [a, b, c] = triangles[tri as usize].map(|v| positions[v as usize]);
+            let d = (closest_point_on_triangle(*p, a, b, c).point - *p).length();
+            assert!(
+                (d - d_parry).abs() < 1e-9,
+                "point {i}: parry's triangle is not a tie"
+            );
+        }
         if i % 20 == 0 {
             let bf = brute_force_closest(&positions, &triangles, *p).expect("bf");
             assert!((bf.signed_distance - hit.signed_distance).abs() < 1e-9);
         }
     }
     println!(
-        "bracelet arm: {} triangles, {} nodes, {} query points",
+        "bracelet arm: {} triangles, {} nodes, {} query points; DPH and parry agree on every \
+         distance (1e-9) and pick the same triangle except at {other_triangle} exact ties",
         triangles.len(),
         dph.node_count(),
         points.len()
