@@ -1,6 +1,6 @@
 //! Top-down construction: input checks, edge adjacency, median split along the longest axis.
 
-use super::{Aabb, Dph, DphError, LEAF, Leaf, NONE, Node, PrismBand};
+use super::{Aabb, Dph, DphError, Edge, FLIP, LEAF, Leaf, NONE, Node, Packet, PrismBand, WIDTH};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -65,9 +65,12 @@ fn check_triangle(positions: &[DVec3], t: usize, tri: [u32; 3]) -> Result<(), Dp
     Ok(())
 }
 
-/// For every triangle edge `k` (vertex `k` to `k + 1`), the triangle across it, or [`NONE`]
-/// for boundary and non-manifold edges (more than two triangles on one edge).
-pub(super) fn edge_neighbors(triangles: &[[u32; 3]]) -> Vec<[u32; 3]> {
+/// Edge adjacency: for every triangle edge `k` (vertex `k` to `k + 1`) the triangle across
+/// it, or [`NONE`] for boundary and non-manifold edges (more than two triangles on one
+/// edge); the undirected edges (each once: its first triangle's direction and, for a
+/// manifold edge, both triangles); and for every triangle edge its edge index, with
+/// [`FLIP`] set when the triangle runs the other way.
+pub(super) fn edge_table(triangles: &[[u32; 3]]) -> (Vec<[u32; 3]>, Vec<Edge>, Vec<[u32; 3]>) {
     // (lo, hi, triangle, edge) sorted by the undirected edge.
     let mut edges: Vec<(u32, u32, u32, u8)> = Vec::with_capacity(triangles.len() * 3);
     for (t, tri) in triangles.iter().enumerate() {
@@ -78,20 +81,36 @@ pub(super) fn edge_neighbors(triangles: &[[u32; 3]]) -> Vec<[u32; 3]> {
     }
     edges.sort_unstable();
     let mut neighbors = vec![[NONE; 3]; triangles.len()];
+    let mut list = Vec::with_capacity(triangles.len() * 3 / 2 + 1);
+    let mut tri_edges = vec![[NONE; 3]; triangles.len()];
     let mut i = 0;
     while i < edges.len() {
         let mut j = i + 1;
         while j < edges.len() && edges[j].0 == edges[i].0 && edges[j].1 == edges[i].1 {
             j += 1;
         }
+        let (t0, k0) = (edges[i].2 as usize, edges[i].3 as usize);
+        let (a, b) = (triangles[t0][k0], triangles[t0][(k0 + 1) % 3]);
+        let index = list.len() as u32;
+        let mut faces = [edges[i].2, NONE];
         if j - i == 2 {
             let (e0, e1) = (edges[i], edges[i + 1]);
             neighbors[e0.2 as usize][e0.3 as usize] = e1.2;
             neighbors[e1.2 as usize][e1.3 as usize] = e0.2;
+            faces[1] = e1.2;
         }
+        for e in &edges[i..j] {
+            let flip = if triangles[e.2 as usize][e.3 as usize] == a {
+                0
+            } else {
+                FLIP
+            };
+            tri_edges[e.2 as usize][e.3 as usize] = index | flip;
+        }
+        list.push(Edge { a, b, faces });
         i = j;
     }
-    neighbors
+    (neighbors, list, tri_edges)
 }
 
 /// Vertex → incident triangles in CSR form `(start, list)`.
@@ -156,16 +175,36 @@ impl Dph {
         let mut nodes = Vec::with_capacity(triangles.len() / 2 + 1);
         let mut leaves = Vec::with_capacity(triangles.len());
         let root = build_node(&mut nodes, &mut leaves, &mut order, &boxes, &centroids);
+        let mut packet_count = 0;
+        for node in &mut nodes {
+            for k in 0..WIDTH {
+                if node.child[k] != NONE && node.child[k] & LEAF != 0 {
+                    node.leaf_mask |= 1 << k;
+                }
+            }
+            if node.leaf_mask != 0 {
+                node.packet = packet_count;
+                packet_count += 1;
+            }
+        }
 
         let all = boxes.iter().fold(Aabb::EMPTY, |a, b| a.union(*b));
         let scale = (all.max - all.min).length() + band.d_out + band.d_in;
         let (fan_start, fan) = vertex_fans(positions.len(), triangles);
+        let (neighbors, edges, tri_edges) = edge_table(triangles);
         let mut dph = Self {
             band,
             triangles: triangles.to_vec(),
-            neighbors: edge_neighbors(triangles),
+            neighbors,
+            edge_dir: vec![DVec3::ZERO; edges.len()],
+            edge_half: vec![DVec3::ZERO; edges.len()],
+            edges,
+            tri_edges,
             positions: positions.to_vec(),
             nodes,
+            packets: vec![Packet::EMPTY; packet_count as usize],
+            packet_origin: DVec3::ZERO,
+            packet_limits: [0.0; 3],
             root,
             root_box: Aabb::EMPTY,
             leaves,
@@ -181,8 +220,11 @@ impl Dph {
 }
 
 /// Appends the subtree over `order` in depth-first order (parent before children) and
-/// returns its reference (inner node index or `LEAF | leaf index`). Each inner node takes
-/// two levels of median splits, so it has up to four children.
+/// returns its reference (inner node index or `LEAF | leaf index`). A node over at most
+/// [`WIDTH`] triangles holds them all as leaf slots (a *bottom* node, whose slots are tested
+/// together through its [`Packet`]); a larger node takes two levels of median splits, so it
+/// has up to four children. The splits keep subtree sizes multiples of [`WIDTH`], so
+/// bottom nodes are full except for at most one per split.
 fn build_node(
     nodes: &mut Vec<Node>,
     leaves: &mut Vec<Leaf>,
@@ -200,11 +242,21 @@ fn build_node(
     }
     let index = nodes.len();
     nodes.push(Node::EMPTY);
+    if order.len() <= WIDTH {
+        for (k, &triangle) in order.iter().enumerate() {
+            nodes[index].child[k] = LEAF | leaves.len() as u32;
+            leaves.push(Leaf {
+                triangle,
+                ..Leaf::default()
+            });
+        }
+        return index as u32;
+    }
     let (left, right) = median_split(order, boxes, centroids);
     let mut groups: [&mut [u32]; 4] = [&mut [], &mut [], &mut [], &mut []];
     let mut count = 0;
     for half in [left, right] {
-        if half.len() >= 2 {
+        if half.len() > WIDTH {
             let (a, b) = median_split(half, boxes, centroids);
             groups[count] = a;
             groups[count + 1] = b;
@@ -221,8 +273,9 @@ fn build_node(
     index as u32
 }
 
-/// Median split of `order` (at least two triangles) on centroids along the longest side of
-/// the triangles' enclosing box.
+/// Split of `order` (more than [`WIDTH`] triangles) on centroids along the longest side of
+/// the triangles' enclosing box, at the multiple of [`WIDTH`] nearest to the median (so
+/// both sides are non-empty).
 fn median_split<'a>(
     order: &'a mut [u32],
     boxes: &[Aabb],
@@ -239,7 +292,7 @@ fn median_split<'a>(
     } else {
         2
     };
-    let mid = order.len() / 2;
+    let mid = (order.len() + WIDTH) / (2 * WIDTH) * WIDTH;
     order.select_nth_unstable_by(mid, |&a, &b| {
         centroids[a as usize][axis]
             .total_cmp(&centroids[b as usize][axis])

@@ -74,23 +74,40 @@
 //! # Refit
 //!
 //! The topology is fixed, so after each skin step [`Dph::refit`] recomputes, in O(n) and
-//! without allocating, the face normals, the half-angle planes, the leaf
-//! boxes (in parallel for large surfaces) and then the inner boxes bottom up (nodes are stored in depth-first
-//! order, so a reverse sweep visits children before parents).
+//! without allocating, the face normals, the edge directions and half-angle plane normals
+//! (once per undirected edge: the second triangle of an edge takes the exact negation, so
+//! this gives bit for bit the planes a per-triangle computation would), the leaf planes
+//! and boxes (in parallel for large surfaces), and then the inner boxes and the leaf
+//! packets bottom up (nodes are stored in depth-first order, so a reverse sweep visits
+//! children before parents).
 //!
 //! # Layout
 //!
-//! The hierarchy is 4-ary (each inner node takes two levels of median splits). Inner nodes
-//! live in one flat `Vec` in depth-first order; each holds its up to four children's boxes
-//! inline, as `f32` rounded outward (so they stay conservative) in structure-of-arrays form,
-//! and four child references (inner node index, flagged leaf record index, or none). One
-//! node fetch and a few packed comparisons decide where to descend, and leaves need no node
-//! of their own. Leaf records (the five plane equations, precomputed at refit, and the three
-//! corner positions) are stored in the same depth-first order, so spatially close leaves
-//! are close in memory. A leaf is rejected by its cap planes first (one dot product), and
-//! the exact closest point is only computed for a containing prism whose height is below
-//! the best distance so far. [`Dph::query_batch`] buckets large batches along a coarse
-//! Morton curve before querying, for cache and branch-predictor coherence.
+//! The hierarchy is 4-ary (each inner node takes two levels of median splits, cut at
+//! multiples of four, and a node over at most four triangles holds them all as leaf
+//! slots, so almost all leaves sit four to a *bottom* node). Inner nodes live in one flat
+//! `Vec` in depth-first order; each holds its up to four children's boxes inline, as `f32`
+//! rounded outward (so they stay conservative) in structure-of-arrays form, and four child
+//! references (inner node index, flagged leaf record index, or none). One node fetch and a
+//! few packed comparisons decide where to descend, and leaves need no node of their own.
+//!
+//! A node with leaf slots also has a *packet*: the five prism planes of those leaves in
+//! `f32`, relative to the centre of the hierarchy's box, structure of arrays (four cache
+//! lines). The slots whose boxes contain the point are filtered by the packet, all four
+//! with packed arithmetic, against the band and side limits widened by a bound of the
+//! `f32` rounding (4·10⁻⁶ of the box's half-diagonal), so the filter never drops a prism
+//! the exact test accepts (`packet_filter_is_conservative`). Only its survivors (about one
+//! per query) touch their leaf record (the exact `f64` planes, precomputed at refit, and
+//! the three corner positions, in the same depth-first order): the exact cap and side
+//! tests, then the exact closest point for a containing prism whose height is below the
+//! best distance so far.
+//!
+//! [`Dph::query_batch`] buckets large batches along a Morton curve (2¹⁴ about cubic
+//! cells) and queries them in groups of 16 consecutive points: one walk collects, in walk
+//! order, the leaf slots whose boxes overlap the group's box, and each point then tests
+//! only those (box, packet, exact). Every leaf box containing a point overlaps the group's
+//! box, and a point's own walk visits a subsequence of the same order, so the answers are
+//! those of [`Dph::query`], ties included.
 //!
 //! # One-ring refinement (beyond the paper)
 //!
@@ -313,6 +330,18 @@ impl Aabb {
     }
 }
 
+/// An undirected edge from `a` to `b` (its first triangle's direction) with its triangles
+/// (`faces[1]` is [`NONE`] unless exactly two triangles share it).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Edge {
+    pub(crate) a: u32,
+    pub(crate) b: u32,
+    pub(crate) faces: [u32; 2],
+}
+
+/// Flag of a triangle's edge reference whose direction is `b → a`.
+pub(crate) const FLIP: u32 = 1 << 31;
+
 /// Flag of a child reference that points at a leaf record instead of an inner node.
 pub(crate) const LEAF: u32 = 1 << 31;
 
@@ -333,6 +362,11 @@ pub(crate) struct Node {
     pub(crate) max: [[f32; WIDTH]; 3],
     /// The children.
     pub(crate) child: [u32; WIDTH],
+    /// Bit `k` is set iff slot `k` holds a leaf.
+    pub(crate) leaf_mask: u32,
+    /// Index of this node's [`Packet`] (the prism planes of its leaf slots), or [`NONE`]
+    /// if it has no leaf slot.
+    pub(crate) packet: u32,
 }
 
 impl Node {
@@ -341,6 +375,8 @@ impl Node {
         min: [[f32::INFINITY; WIDTH]; 3],
         max: [[f32::NEG_INFINITY; WIDTH]; 3],
         child: [NONE; WIDTH],
+        leaf_mask: 0,
+        packet: NONE,
     };
 
     /// Bit `k` is set iff `p` (already rounded to `f32`) lies in the box of slot `k`.
@@ -359,6 +395,26 @@ impl Node {
         for a in 0..3 {
             for k in 0..WIDTH {
                 d[k] = fmax(fmax(d[k], self.min[a][k] - p[a]), p[a] - self.max[a][k]);
+            }
+        }
+        let mut mask = 0;
+        for (k, &dk) in d.iter().enumerate() {
+            mask |= u32::from(dk <= 0.0) << k;
+        }
+        mask
+    }
+
+    /// Bit `k` is set iff the box of slot `k` overlaps the closed box `[lo, hi]` (`f32`).
+    #[inline(always)]
+    pub(crate) fn overlap_mask(&self, lo: [f32; 3], hi: [f32; 3]) -> u32 {
+        #[inline(always)]
+        fn fmax(a: f32, b: f32) -> f32 {
+            if a > b { a } else { b }
+        }
+        let mut d = [f32::NEG_INFINITY; WIDTH];
+        for a in 0..3 {
+            for k in 0..WIDTH {
+                d[k] = fmax(fmax(d[k], self.min[a][k] - hi[a]), lo[a] - self.max[a][k]);
             }
         }
         let mut mask = 0;
@@ -428,6 +484,69 @@ pub(crate) fn round_up(x: f64) -> f32 {
     if f64::from(f) < x { -next_down(-f) } else { f }
 }
 
+/// The prism planes of a node's leaf slots in `f32`, relative to [`Dph`]'s packet origin,
+/// in structure-of-arrays form: `planes[j][c][k]` is coefficient `c` (`n_x`, `n_y`, `n_z`,
+/// offset) of plane `j` (0 the face, 1 to 3 the sides) of slot `k`. A conservative filter
+/// (see [`Packet::contains_mask`]) in front of the exact `f64` test; four cache lines decide
+/// all four slots without touching the leaf records. An unused slot has a zero face normal
+/// and offset −∞, so it never passes.
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
+pub(crate) struct Packet {
+    pub(crate) planes: [[[f32; WIDTH]; 4]; 4],
+}
+
+impl Packet {
+    /// A packet with all slots unused.
+    pub(crate) const EMPTY: Self = {
+        let mut planes = [[[0.0; WIDTH]; 4]; 4];
+        planes[0][3] = [f32::NEG_INFINITY; WIDTH];
+        Self { planes }
+    };
+
+    /// Stores plane `j` of slot `k`: `normal · (x − origin) = offset − normal · origin`.
+    pub(crate) fn set_plane(&mut self, j: usize, k: usize, plane: &Plane, origin: DVec3) {
+        let n = plane.normal;
+        let o = plane.offset - n.dot(origin);
+        self.planes[j][0][k] = n.x as f32;
+        self.planes[j][1][k] = n.y as f32;
+        self.planes[j][2][k] = n.z as f32;
+        self.planes[j][3][k] = o as f32;
+    }
+
+    /// Bit `k` is set if `q = p − origin` (rounded to `f32`) may lie in slot `k`'s prism:
+    /// its face height is within `[−lim[1], lim[0]]` and every side value is at most
+    /// `lim[2]`. The limits include a bound of the `f32` rounding errors, so every point
+    /// that passes the exact `f64` test passes this one.
+    #[inline(always)]
+    pub(crate) fn contains_mask(&self, q: [f32; 3], lim: [f32; 3]) -> u32 {
+        #[inline(always)]
+        fn fmax(a: f32, b: f32) -> f32 {
+            if a > b { a } else { b }
+        }
+        // Lane-wise, like `Node::contains_mask`, so that it compiles to packed instructions:
+        // d ≤ 0 iff h ≤ lim[0], h ≥ −lim[1] and every side value ≤ lim[2] (exact signs of
+        // IEEE differences; an unused slot gives h = +∞).
+        let mut v = [[0.0f32; WIDTH]; 4];
+        for (vj, c) in v.iter_mut().zip(&self.planes) {
+            for k in 0..WIDTH {
+                vj[k] = c[0][k] * q[0] + c[1][k] * q[1] + c[2][k] * q[2] - c[3][k];
+            }
+        }
+        let mut d = [0.0f32; WIDTH];
+        for k in 0..WIDTH {
+            let h = v[0][k];
+            let s = fmax(fmax(v[1][k], v[2][k]), v[3][k]);
+            d[k] = fmax(fmax(h - lim[0], -lim[1] - h), s - lim[2]);
+        }
+        let mut mask = 0;
+        for (k, &dk) in d.iter().enumerate() {
+            mask |= u32::from(dk <= 0.0) << k;
+        }
+        mask
+    }
+}
+
 /// A plane `normal · x = offset`.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct Plane {
@@ -465,9 +584,25 @@ pub struct Dph {
     triangles: Vec<[u32; 3]>,
     /// Triangle across edge `k` (from vertex `k` to `k + 1`), or [`NONE`].
     neighbors: Vec<[u32; 3]>,
+    /// The undirected edges, each once.
+    edges: Vec<Edge>,
+    /// Per triangle edge `k`, its index into `edges`, [`FLIP`] set if it runs `b → a`.
+    tri_edges: Vec<[u32; 3]>,
+    /// Unit direction `a → b` of every edge (refit buffer).
+    edge_dir: Vec<DVec3>,
+    /// Unit normal of every manifold edge's half-angle plane, for its first triangle's
+    /// direction (the other triangle's is its exact negation); zero where the triangle's
+    /// own perpendicular plane is used (boundary, non-manifold, folded back). Refit buffer.
+    edge_half: Vec<DVec3>,
     positions: Vec<DVec3>,
     /// Inner nodes in depth-first order (a parent before its children).
     nodes: Vec<Node>,
+    /// `f32` prism planes of the nodes with leaf slots ([`Node::packet`]).
+    packets: Vec<Packet>,
+    /// Origin of the packets' coordinates (centre of the hierarchy's box, set at refit).
+    packet_origin: DVec3,
+    /// Limits of [`Packet::contains_mask`]: outer cap, inner cap, sides (set at refit).
+    packet_limits: [f32; 3],
     /// The root reference (an inner node, or a leaf for a one-triangle surface).
     root: u32,
     /// The box of the whole hierarchy.

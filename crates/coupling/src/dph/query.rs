@@ -1,6 +1,6 @@
 //! Traversal and exact point–triangle distances.
 
-use super::{Dph, LEAF, NONE, SurfaceHit};
+use super::{Dph, LEAF, NONE, Node, SurfaceHit};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -139,28 +139,26 @@ pub fn closest_point_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> Clos
 /// Smallest batch that is bucketed before querying (below, sorting costs more than it saves).
 const SORT_MIN: usize = 2048;
 
+/// Points per group of [`Dph::query_batch`] (consecutive in Morton order; one walk of the
+/// hierarchy per group, see `query_group`).
+const GROUP: usize = 16;
+
 /// Smallest parallel work item of [`Dph::query_batch`].
-const BATCH_CHUNK: usize = 256;
+const BATCH_CHUNK: usize = 512;
 
-/// Cells per axis of the batch bucketing grid (a power of two).
-const AXIS_CELLS: u32 = 16;
+/// Bits of the batch bucketing key: `2^BUCKET_BITS` buckets, shared out between the axes
+/// so that the cells are about cubic (an axis twice as long gets one bit more).
+const BUCKET_BITS: u32 = 14;
 
-/// Buckets of the batch bucketing (`AXIS_CELLS³`).
-const BUCKETS: usize = (AXIS_CELLS * AXIS_CELLS * AXIS_CELLS) as usize;
-
-/// Interleaves the low four bits of `x`, `y`, `z` (Morton order).
-fn morton3(x: u32, y: u32, z: u32) -> u32 {
-    let spread = |v: u32| {
-        let v = v & 0xF;
-        (v & 1) | ((v & 2) << 2) | ((v & 4) << 4) | ((v & 8) << 6)
-    };
-    spread(x) | (spread(y) << 1) | (spread(z) << 2)
-}
+/// Buckets of the batch bucketing.
+const BUCKETS: usize = 1 << BUCKET_BITS;
 
 /// Reused buffers of [`Dph::query_batch`].
 #[derive(Default)]
 struct BatchScratch {
     keys: Vec<u32>,
+    /// Per axis, the key bits of each cell coordinate (Morton interleaving).
+    spread: [Vec<u32>; 3],
     count: Vec<u32>,
     order: Vec<u32>,
     results: Vec<Option<SurfaceHit>>,
@@ -215,40 +213,131 @@ impl Dph {
             // Rounding to nearest is monotone, so the outward-rounded f32 boxes still
             // contain the rounded point whenever the exact box contains `p`.
             let pf = [p.x as f32, p.y as f32, p.z as f32];
-            // Median splits keep the depth ≤ 17 for n < 2^31; each level pushes ≤ 3.
-            let mut stack = [0u32; 64];
-            let mut sp = 0usize;
-            let mut cur = self.root;
-            loop {
-                let node = &self.nodes[cur as usize];
-                let mut mask = node.contains_mask(pf);
-                let mut next = NONE;
-                while mask != 0 {
-                    let k = mask.trailing_zeros() as usize;
-                    mask &= mask - 1;
-                    let c = node.child[k];
-                    if c & LEAF != 0 {
-                        self.test_leaf(c & !LEAF, p, caps, &mut best_d2, &mut best);
-                    } else if next == NONE {
-                        next = c;
-                    } else {
-                        stack[sp] = c;
-                        sp += 1;
-                    }
-                }
-                if next != NONE {
-                    cur = next;
-                    continue;
-                }
-                if sp == 0 {
-                    break;
-                }
-                sp -= 1;
-                cur = stack[sp];
-            }
+            self.visit(
+                |node| node.contains_mask(pf),
+                |_, node, mask| self.test_slots(node, mask, p, caps, &mut best_d2, &mut best),
+            );
         }
         let (t, h, cp) = best?;
         Some((t, h, cp, best_d2))
+    }
+
+    /// Depth-first walk of the inner nodes whose slots `select` picks: calls `leaf_slots`
+    /// with every visited node (index and node) and its picked leaf slots (before descending), in the order
+    /// that [`Dph::query`] uses. Needs an inner root.
+    #[inline(always)]
+    fn visit(&self, select: impl Fn(&Node) -> u32, mut leaf_slots: impl FnMut(u32, &Node, u32)) {
+        // Median splits keep the depth ≤ 17 for n < 2^31; each level pushes ≤ 3.
+        let mut stack = [0u32; 64];
+        let mut sp = 0usize;
+        let mut cur = self.root;
+        loop {
+            let node = &self.nodes[cur as usize];
+            let picked = select(node);
+            let leaf_hits = picked & node.leaf_mask;
+            if leaf_hits != 0 {
+                leaf_slots(cur, node, leaf_hits);
+            }
+            let mut inner = picked & !node.leaf_mask;
+            if inner != 0 {
+                cur = node.child[inner.trailing_zeros() as usize];
+                inner &= inner - 1;
+                while inner != 0 {
+                    stack[sp] = node.child[inner.trailing_zeros() as usize];
+                    sp += 1;
+                    inner &= inner - 1;
+                }
+                continue;
+            }
+            if sp == 0 {
+                break;
+            }
+            sp -= 1;
+            cur = stack[sp];
+        }
+    }
+
+    /// Tests the leaf slots `mask` of `node` (whose boxes contain `p`): the f32 packet
+    /// filter of all of them at once, then the exact test of its survivors.
+    #[inline(always)]
+    fn test_slots(
+        &self,
+        node: &Node,
+        mask: u32,
+        p: DVec3,
+        caps: [f64; 3],
+        best_d2: &mut f64,
+        best: &mut Option<(u32, f64, ClosestPoint)>,
+    ) {
+        let o = self.packet_origin;
+        let q = [(p.x - o.x) as f32, (p.y - o.y) as f32, (p.z - o.z) as f32];
+        let mut m = mask & self.packets[node.packet as usize].contains_mask(q, self.packet_limits);
+        while m != 0 {
+            let k = m.trailing_zeros() as usize;
+            m &= m - 1;
+            self.test_leaf(node.child[k] & !LEAF, p, caps, best_d2, best);
+        }
+    }
+
+    /// [`Dph::query`] of the points `points[order[i]]` (all inside one small region, for
+    /// example one Morton bucket) into `out[i]`: one walk collects the leaf slots whose
+    /// boxes overlap the points' box, then each point tests only those. Gives exactly the
+    /// answers of [`Dph::query`]: a point's containing leaf boxes all overlap the group's
+    /// box, and the collected slots keep the walk's order, of which each point's own walk
+    /// is a subsequence (same ties).
+    fn query_group(
+        &self,
+        points: &[DVec3],
+        order: &[u32],
+        out: &mut [Option<SurfaceHit>],
+        slots: &mut Vec<(u32, u32)>,
+    ) {
+        if self.root & LEAF != 0 {
+            for (o, &i) in out.iter_mut().zip(order) {
+                *o = self.query(points[i as usize]);
+            }
+            return;
+        }
+        let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+        for &i in order {
+            let p = points[i as usize];
+            if self.root_box.contains(p) {
+                for (a, x) in p.to_array().into_iter().enumerate() {
+                    lo[a] = lo[a].min(x as f32);
+                    hi[a] = hi[a].max(x as f32);
+                }
+            }
+        }
+        slots.clear();
+        if lo[0] <= hi[0] {
+            self.visit(
+                |node| node.overlap_mask(lo, hi),
+                |index, _, mask| slots.push((index, mask)),
+            );
+        }
+        let caps = [
+            self.band.d_out + self.tol,
+            self.band.d_in + self.tol,
+            self.tol,
+        ];
+        for (o, &i) in out.iter_mut().zip(order) {
+            let p = points[i as usize];
+            *o = if self.root_box.contains(p) {
+                let pf = [p.x as f32, p.y as f32, p.z as f32];
+                let mut best_d2 = f64::INFINITY;
+                let mut best: Option<(u32, f64, ClosestPoint)> = None;
+                for &(n, mask) in slots.iter() {
+                    let node = &self.nodes[n as usize];
+                    let m = mask & node.contains_mask(pf);
+                    if m != 0 {
+                        self.test_slots(node, m, p, caps, &mut best_d2, &mut best);
+                    }
+                }
+                best.map(|(t, h, cp)| self.finish(p, t, h, cp, best_d2))
+            } else {
+                None
+            };
+        }
     }
 
     /// Updates `best` with leaf `li` if its prism contains `p` and it is closer.
@@ -368,9 +457,10 @@ impl Dph {
     /// `out[i]` answering `points[i]`; its capacity is reused. Deterministic: every point is
     /// answered independently.
     ///
-    /// Large batches are first bucketed along a coarse Morton curve over the hierarchy's box
-    /// (a counting sort), so that consecutive queries walk nearly the same nodes and leaves
-    /// (cache and branch-predictor friendly); the answers are scattered back in input order.
+    /// Large batches are first bucketed along a Morton curve over the hierarchy's box (a
+    /// counting sort) and answered in groups of consecutive points, one walk of the
+    /// hierarchy per group (see the module docs, "Layout"); the answers, identical to
+    /// [`Dph::query`]'s, are scattered back in input order.
     pub fn query_batch(&self, points: &[DVec3], out: &mut Vec<Option<SurfaceHit>>) {
         out.clear();
         out.resize(points.len(), None);
@@ -391,30 +481,75 @@ impl Dph {
             results.clear();
             results.resize(points.len(), None);
             results
-                .par_iter_mut()
-                .zip(order.par_iter())
-                .with_min_len(BATCH_CHUNK)
-                .for_each(|(r, &i)| *r = self.query(points[i as usize]));
+                .par_chunks_mut(GROUP)
+                .zip(order.par_chunks(GROUP))
+                .with_min_len(BATCH_CHUNK / GROUP)
+                .for_each_init(Vec::new, |slots, (r, o)| {
+                    self.query_group(points, o, r, slots);
+                });
             for (r, &i) in results.iter().zip(order.iter()) {
                 out[i as usize] = *r;
             }
         });
     }
 
-    /// Fills `scratch.order` with the point indices sorted by their coarse Morton bucket
-    /// (stable, so ties keep the input order).
+    /// Fills `scratch.order` with the point indices sorted by their Morton bucket (stable,
+    /// so ties keep the input order). The root box is cut into `2^BUCKET_BITS` about cubic
+    /// cells (bits given to the longest remaining cell side first), numbered along the
+    /// Morton curve with the axes' bits interleaved from the most significant level down.
     fn bucket_order(&self, points: &[DVec3], scratch: &mut BatchScratch) {
         let BatchScratch {
-            order, keys, count, ..
+            order,
+            keys,
+            count,
+            spread,
+            ..
         } = scratch;
         let lo = self.root_box.min;
-        let scale = DVec3::splat(f64::from(AXIS_CELLS))
-            / (self.root_box.max - lo).max(DVec3::splat(1e-300));
+        let extent = (self.root_box.max - lo).max(DVec3::splat(1e-300));
+        let mut bits = [0u32; 3];
+        let mut cell = extent.to_array();
+        for _ in 0..BUCKET_BITS {
+            let a = if cell[0] >= cell[1] && cell[0] >= cell[2] {
+                0
+            } else if cell[1] >= cell[2] {
+                1
+            } else {
+                2
+            };
+            bits[a] += 1;
+            cell[a] *= 0.5;
+        }
+        // Key bit of (axis, level), from the top: levels high to low, axes in order.
+        let mut position = [[0u32; BUCKET_BITS as usize]; 3];
+        let mut next = BUCKET_BITS;
+        for level in (0..bits.iter().copied().max().unwrap_or(0)).rev() {
+            for a in 0..3 {
+                if level < bits[a] {
+                    next -= 1;
+                    position[a][level as usize] = next;
+                }
+            }
+        }
+        for a in 0..3 {
+            let table = &mut spread[a];
+            table.clear();
+            table.extend((0..1u32 << bits[a]).map(|c| {
+                (0..bits[a]).fold(0, |k, l| k | (((c >> l) & 1) << position[a][l as usize]))
+            }));
+        }
+        let cells = DVec3::new(
+            f64::from(1u32 << bits[0]),
+            f64::from(1u32 << bits[1]),
+            f64::from(1u32 << bits[2]),
+        );
+        let scale = cells / extent;
+        let top = cells - DVec3::ONE;
         keys.clear();
         keys.extend(points.iter().map(|&p| {
-            let q = ((p - lo) * scale).clamp(DVec3::ZERO, DVec3::splat(f64::from(AXIS_CELLS - 1)));
+            let q = ((p - lo) * scale).clamp(DVec3::ZERO, top);
             // NaN clamps to NaN and converts to 0.
-            morton3(q.x as u32, q.y as u32, q.z as u32)
+            spread[0][q.x as usize] | spread[1][q.y as usize] | spread[2][q.z as usize]
         }));
         count.clear();
         count.resize(BUCKETS + 1, 0);
