@@ -295,12 +295,18 @@ pub fn exchange(
         }
         dph.query_batch(points, hits);
         for (k, hit) in hits.iter().enumerate() {
-            let Some(hit) = *hit else { continue };
+            let Some(mut hit) = *hit else { continue };
+            let t = cloth.triangles[k / lattice.len()];
+            let w = lattice[k % lattice.len()];
+            // The queries ran on the points before this loop's corrections: an edge midpoint is
+            // met once per adjacent triangle, and every point moves the vertices its
+            // neighbours share. Take the depth from where the point is now (along the same
+            // skin normal), so each is corrected once, not up to a dozen times.
+            let now: DVec3 = (0..3).map(|q| w[q] * cloth.x[t[q] as usize]).sum();
+            hit.signed_distance += (now - points[k]).dot(hit.normal);
             if hit.signed_distance >= p.thickness {
                 continue;
             }
-            let t = cloth.triangles[k / lattice.len()];
-            let w = lattice[k % lattice.len()];
             stats.contacts += 1;
             stats.max_depth_before = stats.max_depth_before.max(-hit.signed_distance);
             let v = Virtual { idx: t, w, n: 3 };
@@ -494,6 +500,72 @@ mod tests {
                 assert!((hit.signed_distance - 0.001).abs() < 1e-12 || hit.signed_distance > 0.001);
             }
         }
+    }
+
+    /// Over a ridge, two cloth triangles share an edge whose midpoint (a subdivision point of
+    /// both) is closer than the thickness while every vertex is clear: the midpoint ends at the
+    /// thickness — corrected once, not once per triangle from the stale query.
+    #[test]
+    fn a_shared_subdivision_point_is_corrected_once() {
+        let p = vec![
+            DVec3::new(-1.0, 0.0, -1.0),
+            DVec3::new(0.0, 0.01, -1.0),
+            DVec3::new(1.0, 0.0, -1.0),
+            DVec3::new(-1.0, 0.0, 1.0),
+            DVec3::new(0.0, 0.01, 1.0),
+            DVec3::new(1.0, 0.0, 1.0),
+        ];
+        let t = vec![[0, 3, 4], [0, 4, 1], [1, 4, 5], [1, 5, 2]];
+        let dph = Dph::build(&p, &t, PrismBand::new(0.05, 0.05).expect("band")).expect("dph");
+        let mut skin = SkinSurface {
+            v: vec![DVec3::ZERO; 6],
+            inv_mass: vec![1.0; 6],
+            area: vec![1.0; 4],
+            force: Vec::new(),
+            stiffness: Vec::new(),
+        };
+        let mut x = vec![
+            DVec3::new(-0.1, 0.0105, 0.0),
+            DVec3::new(0.1, 0.0105, 0.0),
+            DVec3::new(0.0, 0.0155, 0.1),
+            DVec3::new(0.0, 0.0155, -0.1),
+        ];
+        let mut v = vec![DVec3::ZERO; 4];
+        let inv = vec![100.0; 4];
+        let tris = vec![[0u32, 1, 2], [1, 0, 3]];
+        for &q in &x {
+            assert!(dph.query(q).expect("hit").signed_distance > 0.001);
+        }
+        let mid = |x: &[DVec3]| 0.5 * (x[0] + x[1]);
+        assert!(dph.query(mid(&x)).expect("hit").signed_distance < 0.001);
+        let params = ContactParams {
+            friction: 0.0,
+            thickness: 0.001,
+            subdivision: 1,
+            fit_in_friction: false,
+            contact_constraints: true,
+        };
+        let (mut h, mut pts) = (Vec::new(), Vec::new());
+        exchange(
+            &dph,
+            &mut skin,
+            ClothSide {
+                x: &mut x,
+                v: &mut v,
+                inv_mass: &inv,
+                triangles: &tris,
+                load: &[],
+                dt: 1.0 / 60.0,
+            },
+            &params,
+            &mut h,
+            &mut pts,
+        );
+        let d = dph.query(mid(&x)).expect("hit").signed_distance;
+        assert!(
+            (d - 0.001).abs() < 1e-6,
+            "midpoint at {d}, want the thickness 0.001"
+        );
     }
 
     #[test]
