@@ -106,8 +106,8 @@ fn skirt_m_squeezes_more_than_l() {
     );
 }
 
-/// Fig. 7 on the MakeHuman figure: the same body-fitted skirt in M and L (compare_rigid
-/// scenes, so the rigid-body baseline runs too). M is stretched more, sinks
+/// Fig. 7 on the MakeHuman figure: MakeHuman's skirt helper in M and L (compare_rigid
+/// scenes, so the rigid-body baseline runs too). M presses harder, is stretched more, sinks
 /// deeper below the unloaded skin than L; on the rigid body neither sinks; no penetration and
 /// the tissue keeps its volume.
 #[test]
@@ -134,17 +134,16 @@ fn human_skirt_m_squeezes_more_than_l() {
             assert!(files.iter().any(|f| f == want), "{want} missing: {files:?}");
         }
     }
-    // The jersey waistband's tension is low (about 1 N/m), so its pressure is near the
-    // contact's floor in both sizes (p95 0.06 kPa each when written); M is stretched more
-    // (mean strain 0.20 vs 0.09 %), sinks deeper into the soft waist (0.16 vs 0.08 mm) and
-    // indents it more (0.26 vs 0.16 mm).
+    // When written: p95 pressure 0.77 vs 0.12 kPa, mean strain 3.1 vs 0.41 %, sink below the
+    // unloaded skin 1.18 vs 0.30 mm, indentation 2.46 vs 1.30 mm.
     assert!(
-        f(&m, "contact", "mean_pressure_kpa") > f(&l, "contact", "mean_pressure_kpa"),
+        f(&m, "contact", "p95_pressure_kpa") > 2.0 * f(&l, "contact", "p95_pressure_kpa"),
         "{m}\n{l}"
     );
-    assert!(f(&m, "garment", "mean_strain") > 1.5 * f(&l, "garment", "mean_strain"));
-    assert!(f(&m, "garment", "max_sink_m") > 1.5 * f(&l, "garment", "max_sink_m"));
-    assert!(f(&m, "skin", "max_indentation_m") > 1.2 * f(&l, "skin", "max_indentation_m"));
+    assert!(f(&m, "contact", "mean_pressure_kpa") > 2.0 * f(&l, "contact", "mean_pressure_kpa"));
+    assert!(f(&m, "garment", "mean_strain") > 2.0 * f(&l, "garment", "mean_strain"));
+    assert!(f(&m, "garment", "max_sink_m") > 2.0 * f(&l, "garment", "max_sink_m"));
+    assert!(f(&m, "skin", "max_indentation_m") > 1.3 * f(&l, "skin", "max_indentation_m"));
 }
 
 /// Paper Fig. 5a/6a: on the rigid body the same garment cannot move the skin.
