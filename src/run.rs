@@ -248,12 +248,10 @@ pub fn measure_girth(
 
 /// The rest skin surface of `body` (positions of its skin vertices) and its triangles.
 fn rest_skin(body: &SkinBody) -> (Vec<DVec3>, &[[u32; 3]]) {
-    let skin = body
-        .skin_vertex_ids()
-        .iter()
-        .map(|&i| body.mesh.positions[i as usize])
-        .collect();
-    (skin, body.skin_triangles())
+    (
+        skin_surface(body, &body.mesh.positions),
+        body.skin_triangles(),
+    )
 }
 
 /// A [`GarmentShape::FittedObj`] shell: read, subdivided, pushed outside the rest skin; sets
@@ -307,11 +305,7 @@ pub fn build_cloth_fitted(
             clearance,
             pin,
         } => {
-            let skin: Vec<DVec3> = body
-                .skin_vertex_ids()
-                .iter()
-                .map(|&i| body.mesh.positions[i as usize])
-                .collect();
+            let skin = skin_surface(body, &body.mesh.positions);
             let s = crate::skin_garment::build(
                 parts,
                 *clearance,
@@ -341,11 +335,7 @@ pub fn build_cloth_fitted(
             tightness,
             clearance,
         } => {
-            let skin: Vec<DVec3> = body
-                .skin_vertex_ids()
-                .iter()
-                .map(|&i| body.mesh.positions[i as usize])
-                .collect();
+            let skin = skin_surface(body, &body.mesh.positions);
             let m = measure_girth(&skin, body.skin_triangles(), pl, *width)?;
             let girth = m.girth;
             let circumference = girth * (1.0 - tightness);
@@ -381,11 +371,7 @@ pub fn build_cloth_fitted(
             ease,
             clearance,
         } => {
-            let skin: Vec<DVec3> = body
-                .skin_vertex_ids()
-                .iter()
-                .map(|&i| body.mesh.positions[i as usize])
-                .collect();
+            let skin = skin_surface(body, &body.mesh.positions);
             let tris = body.skin_triangles();
             let (axis, _, _) = pl.frame().context("in `garment.placement`")?;
             let top = measure_girth(&skin, tris, pl, 0.0)?;

@@ -11,81 +11,9 @@ use glam::DVec3;
 use std::hint::black_box;
 use std::time::Instant;
 
-const RADIUS: f64 = 0.04;
-const LENGTH: f64 = 0.30;
-const AROUND: usize = 32;
-const ALONG: usize = 30;
-const CAP_BANDS: usize = 5;
-const POINTS: usize = 20_000;
-
-/// Capsule along z: cylinder `0 ≤ z ≤ LENGTH` with hemispherical caps, outward CCW.
-fn capsule() -> (Vec<DVec3>, Vec<[u32; 3]>) {
-    // Ring profile (z, ρ) from the bottom cap to the top cap, poles excluded.
-    let mut rings = Vec::new();
-    for i in 1..CAP_BANDS {
-        let phi = std::f64::consts::FRAC_PI_2 * (1.0 - i as f64 / CAP_BANDS as f64);
-        rings.push((-RADIUS * phi.sin(), RADIUS * phi.cos()));
-    }
-    for j in 0..=ALONG {
-        rings.push((LENGTH * j as f64 / ALONG as f64, RADIUS));
-    }
-    for i in (1..CAP_BANDS).rev() {
-        let phi = std::f64::consts::FRAC_PI_2 * (1.0 - i as f64 / CAP_BANDS as f64);
-        rings.push((LENGTH + RADIUS * phi.sin(), RADIUS * phi.cos()));
-    }
-    let mut p = Vec::new();
-    for &(z, rho) in &rings {
-        for i in 0..AROUND {
-            let th = std::f64::consts::TAU * i as f64 / AROUND as f64;
-            p.push(DVec3::new(rho * th.cos(), rho * th.sin(), z));
-        }
-    }
-    let bottom = p.len() as u32;
-    p.push(DVec3::new(0.0, 0.0, -RADIUS));
-    let top = p.len() as u32;
-    p.push(DVec3::new(0.0, 0.0, LENGTH + RADIUS));
-    let id = |r: usize, i: usize| (r * AROUND + i % AROUND) as u32;
-    let mut t = Vec::new();
-    for r in 0..rings.len() - 1 {
-        for i in 0..AROUND {
-            let (a, b, c, d) = (id(r, i), id(r, i + 1), id(r + 1, i + 1), id(r + 1, i));
-            t.push([a, b, c]);
-            t.push([a, c, d]);
-        }
-    }
-    let last = rings.len() - 1;
-    for i in 0..AROUND {
-        t.push([bottom, id(0, i + 1), id(0, i)]);
-        t.push([top, id(last, i), id(last, i + 1)]);
-    }
-    (p, t)
-}
-
-/// splitmix64 in [0, 1).
-fn next_unit(state: &mut u64) -> f64 {
-    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut z = *state;
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-}
-
-fn band_points(p: &[DVec3], t: &[[u32; 3]], band: PrismBand, n: usize) -> Vec<DVec3> {
-    let mut s = 42u64;
-    (0..n)
-        .map(|_| {
-            let tri = t[((next_unit(&mut s) * t.len() as f64) as usize).min(t.len() - 1)];
-            let [a, b, c] = tri.map(|v| p[v as usize]);
-            let (mut u, mut v) = (next_unit(&mut s), next_unit(&mut s));
-            if u + v > 1.0 {
-                (u, v) = (1.0 - u, 1.0 - v);
-            }
-            let n = (b - a).cross(c - a).normalize();
-            let h = -band.d_in + (band.d_in + band.d_out) * next_unit(&mut s);
-            a + u * (b - a) + v * (c - a) + h * n
-        })
-        .collect()
-}
+#[path = "../benches/common/dph_scene.rs"]
+mod dph_scene;
+use dph_scene::*;
 
 fn stats(mut t: Vec<f64>) -> (f64, f64) {
     t.sort_by(f64::total_cmp);
