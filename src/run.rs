@@ -135,6 +135,17 @@ pub struct SkinReport {
     pub mean_solver_iterations: f64,
 }
 
+/// The `q`-quantile of `values` (nearest rank, `q` in [0, 1]); 0 for none.
+fn percentile(values: &[f64], q: f64) -> f64 {
+    let mut sorted = values.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    sorted
+        .get((sorted.len() as f64 * q) as usize)
+        .or(sorted.last())
+        .copied()
+        .unwrap_or(0.0)
+}
+
 /// The skin's CG in the runner: relative tolerance 1e-4, and an absolute floor of 3 µm/s RMS
 /// (near equilibrium the relative test alone asked for 35 iterations a step on the bracelet;
 /// with the floor 20, results within the run-to-run spread of the exact Cholesky solve:
@@ -722,13 +733,8 @@ pub fn run(
         let c = skin_tris[t].iter().map(|&i| now[i as usize]).sum::<DVec3>() / 3.0;
         report.contact.max_pressure_at_m = Some(c.to_array());
     }
-    let mut sorted: Vec<f64> = pressure.iter().copied().filter(|&p| p > 0.0).collect();
-    sorted.sort_by(f64::total_cmp);
-    report.contact.p95_pressure_kpa = sorted
-        .get((sorted.len() as f64 * 0.95) as usize)
-        .or(sorted.last())
-        .map_or(0.0, |p| p / 1e3);
     let loaded: Vec<f64> = pressure.iter().copied().filter(|&p| p > 0.0).collect();
+    report.contact.p95_pressure_kpa = percentile(&loaded, 0.95) / 1e3;
     report.contact.mean_pressure_kpa = if loaded.is_empty() {
         0.0
     } else {
@@ -1003,16 +1009,8 @@ fn write_outputs(
     // Colour scale up to the 99th percentile of the loaded triangles, so one hot triangle does
     // not wash out the map; the title gives the peak.
     let peak = pk.iter().fold(0.0f64, |m, p| m.max(*p));
-    let pmax = {
-        let mut loaded: Vec<f64> = pk.iter().copied().filter(|&p| p > 0.0).collect();
-        loaded.sort_by(f64::total_cmp);
-        loaded
-            .get((loaded.len() as f64 * 0.99) as usize)
-            .or(loaded.last())
-            .copied()
-            .unwrap_or(0.0)
-            .max(1e-3)
-    };
+    let loaded: Vec<f64> = pk.iter().copied().filter(|&p| p > 0.0).collect();
+    let pmax = percentile(&loaded, 0.99).max(1e-3);
     let mut rs = RenderScene::new();
     rs.add_mesh(MeshLayer::new(
         skin_now,
@@ -1041,16 +1039,7 @@ fn write_outputs(
     // Colour scale up to the 99th percentile (as the pressure map), the title gives the peak:
     // one crumpled triangle (the bra's cup edge under a nipple: 266 %) washed the map out.
     let speak = strain.iter().fold(0.0f64, |m, s| m.max(*s));
-    let smax = {
-        let mut sorted = strain.clone();
-        sorted.sort_by(f64::total_cmp);
-        sorted
-            .get((sorted.len() as f64 * 0.99) as usize)
-            .or(sorted.last())
-            .copied()
-            .unwrap_or(0.0)
-            .max(1e-4)
-    };
+    let smax = percentile(&strain, 0.99).max(1e-4);
     let mut rs = RenderScene::new();
     rs.add_mesh(MeshLayer::new(
         skin_now,
@@ -1146,6 +1135,15 @@ fn write_outputs(
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn percentile_is_the_nearest_rank() {
+        let v: Vec<f64> = (1..=100).rev().map(f64::from).collect();
+        assert_eq!(percentile(&v, 0.95), 96.0);
+        assert_eq!(percentile(&v, 0.99), 100.0);
+        assert_eq!(percentile(&v, 1.0), 100.0);
+        assert_eq!(percentile(&[], 0.95), 0.0);
+    }
     use super::*;
     use cloth_sim::Placement;
     use cloth_sim::garments::TubeSize;
