@@ -13,6 +13,7 @@ use cloth_sim::Garment;
 use glam::DVec3;
 use serde::Deserialize;
 use skin_sim::Region;
+use std::collections::HashMap;
 
 /// One part of a skin shell (band, cups, straps, …).
 #[derive(Clone, Debug, Deserialize)]
@@ -217,7 +218,6 @@ fn smooth_outside(
     tris: &[[u32; 3]],
     clearance: f64,
 ) -> Result<()> {
-    use std::collections::HashMap;
     let band = coupling::PrismBand::new(3.0 * clearance + 0.01, 3.0 * clearance + 0.01)?;
     let dph = coupling::Dph::build(skin, tris, band)?;
     let mut edges: HashMap<(u32, u32), usize> = HashMap::new();
@@ -276,18 +276,11 @@ fn split_long_edges(
     faces: &mut Vec<([u32; 3], usize)>,
     max_edge: f64,
 ) {
-    use std::collections::HashMap;
     if max_edge <= 0.0 {
         return;
     }
     for _pass in 0..12 {
-        let mut edges: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
-        for (t, (f, _)) in faces.iter().enumerate() {
-            for e in 0..3 {
-                let (p, q) = (f[e], f[(e + 1) % 3]);
-                edges.entry((p.min(q), p.max(q))).or_default().push(t);
-            }
-        }
+        let edges = edge_triangles(faces);
         let mut long: Vec<(f64, (u32, u32))> = edges
             .keys()
             .map(|&(p, q)| (x[p as usize].distance(x[q as usize]), (p, q)))
@@ -343,7 +336,6 @@ fn quality(p: [DVec3; 3]) -> f64 {
 /// (tip angle below 80°): the jagged teeth of a shell cut from a coarse skin along a region's
 /// edge.
 fn trim_ears(x: &[DVec3], faces: &mut Vec<([u32; 3], usize)>) {
-    use std::collections::HashMap;
     for _ in 0..3 {
         let mut edges: HashMap<(u32, u32), usize> = HashMap::new();
         for (f, _) in faces.iter() {
@@ -376,24 +368,29 @@ fn trim_ears(x: &[DVec3], faces: &mut Vec<([u32; 3], usize)>) {
     }
 }
 
+/// Edge (smaller vertex first) → the triangles of `faces` using it.
+fn edge_triangles(faces: &[([u32; 3], usize)]) -> HashMap<(u32, u32), Vec<usize>> {
+    let mut edges: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
+    for (t, (f, _)) in faces.iter().enumerate() {
+        for e in 0..3 {
+            let (p, q) = (f[e], f[(e + 1) % 3]);
+            edges.entry((p.min(q), p.max(q))).or_default().push(t);
+        }
+    }
+    edges
+}
+
 /// Collapses edges shorter than `min_edge` into their midpoint (a boundary vertex stays where
 /// it is), shortest first, skipping collapses that would pinch the surface (the link condition),
 /// join two boundaries through the interior, or flip a triangle. Removed triangles are dropped
 /// from `faces`; unused vertices stay in `x`.
 fn collapse_short_edges(x: &mut [DVec3], faces: &mut Vec<([u32; 3], usize)>, min_edge: f64) {
-    use std::collections::{BTreeSet, HashMap};
+    use std::collections::BTreeSet;
     if min_edge <= 0.0 {
         return;
     }
     for _pass in 0..20 {
-        // Edge → triangles using it.
-        let mut edges: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
-        for (t, (f, _)) in faces.iter().enumerate() {
-            for e in 0..3 {
-                let (p, q) = (f[e], f[(e + 1) % 3]);
-                edges.entry((p.min(q), p.max(q))).or_default().push(t);
-            }
-        }
+        let edges = edge_triangles(faces);
         let mut boundary = vec![false; x.len()];
         for (&(p, q), ts) in &edges {
             if ts.len() == 1 {

@@ -387,21 +387,7 @@ impl Node {
     /// `+∞`.
     #[inline(always)]
     pub(crate) fn contains_mask(&self, p: [f32; 3]) -> u32 {
-        #[inline(always)]
-        fn fmax(a: f32, b: f32) -> f32 {
-            if a > b { a } else { b }
-        }
-        let mut d = [f32::NEG_INFINITY; WIDTH];
-        for a in 0..3 {
-            for k in 0..WIDTH {
-                d[k] = fmax(fmax(d[k], self.min[a][k] - p[a]), p[a] - self.max[a][k]);
-            }
-        }
-        let mut mask = 0;
-        for (k, &dk) in d.iter().enumerate() {
-            mask |= u32::from(dk <= 0.0) << k;
-        }
-        mask
+        self.overlap_mask(p, p)
     }
 
     /// Bit `k` is set iff the box of slot `k` overlaps the closed box `[lo, hi]` (`f32`).
