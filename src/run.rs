@@ -135,6 +135,26 @@ pub struct SkinReport {
     pub mean_solver_iterations: f64,
 }
 
+/// Renders `layers` from `view`, with an optional colour legend and a title, into a PNG.
+fn save_picture(
+    view: &View,
+    layers: Vec<MeshLayer<'_>>,
+    legend: Option<Legend<'_>>,
+    title: &str,
+    path: impl AsRef<Path>,
+) -> Result<()> {
+    let mut rs = RenderScene::new();
+    for layer in layers {
+        rs.add_mesh(layer);
+    }
+    let mut image = rs.render(view)?;
+    if let Some(legend) = legend {
+        image = image.with_legend(legend);
+    }
+    image.with_title(title).save_png(path)?;
+    Ok(())
+}
+
 /// The `q`-quantile of `values` (nearest rank, `q` in [0, 1]); 0 for none.
 fn percentile(values: &[f64], q: f64) -> f64 {
     let mut sorted = values.to_vec();
@@ -969,41 +989,38 @@ fn write_outputs(
         )
     };
     // 1. garment on body
-    let mut rs = RenderScene::new();
-    rs.add_mesh(MeshLayer::new(
-        skin_now,
-        skin_tris,
-        Colouring::Uniform(skin_colour),
-    ));
-    rs.add_mesh(MeshLayer::new(
-        &cloth.x,
-        &cloth.triangles,
-        Colouring::Uniform(cloth_colour),
-    ));
-    rs.render(&view)?
-        .with_title(&title("garment on body"))
-        .save_png(o.join("garment.png"))?;
+    save_picture(
+        &view,
+        vec![
+            MeshLayer::new(skin_now, skin_tris, Colouring::Uniform(skin_colour)),
+            MeshLayer::new(&cloth.x, &cloth.triangles, Colouring::Uniform(cloth_colour)),
+        ],
+        None,
+        &title("garment on body"),
+        o.join("garment.png"),
+    )?;
     // 2. displacement map (skin only)
     let r = disp.iter().fold(1e-4f64, |m, d| m.max(d.abs()));
-    let mut rs = RenderScene::new();
-    rs.add_mesh(MeshLayer::new(
-        skin_now,
-        skin_tris,
-        Colouring::VertexScalar {
-            values: disp,
-            map: ColourMap::Diverging,
-            range: (-r, r),
-        },
-    ));
-    rs.render(&view)?
-        .with_legend(Legend {
+    save_picture(
+        &view,
+        vec![MeshLayer::new(
+            skin_now,
+            skin_tris,
+            Colouring::VertexScalar {
+                values: disp,
+                map: ColourMap::Diverging,
+                range: (-r, r),
+            },
+        )],
+        Some(Legend {
             map: ColourMap::Diverging,
             range: (-r, r),
             unit: "mm",
             scale: 1000.0,
-        })
-        .with_title(&title("skin displacement"))
-        .save_png(o.join("displacement.png"))?;
+        }),
+        &title("skin displacement"),
+        o.join("displacement.png"),
+    )?;
     // 3. pressure map
     let pk: Vec<f64> = pressure.iter().map(|p| p / 1e3).collect();
     // Colour scale up to the 99th percentile of the loaded triangles, so one hot triangle does
@@ -1011,25 +1028,26 @@ fn write_outputs(
     let peak = pk.iter().fold(0.0f64, |m, p| m.max(*p));
     let loaded: Vec<f64> = pk.iter().copied().filter(|&p| p > 0.0).collect();
     let pmax = percentile(&loaded, 0.99).max(1e-3);
-    let mut rs = RenderScene::new();
-    rs.add_mesh(MeshLayer::new(
-        skin_now,
-        skin_tris,
-        Colouring::TriangleScalar {
-            values: &pk,
-            map: ColourMap::Viridis,
-            range: (0.0, pmax),
-        },
-    ));
-    rs.render(&view)?
-        .with_legend(Legend {
+    save_picture(
+        &view,
+        vec![MeshLayer::new(
+            skin_now,
+            skin_tris,
+            Colouring::TriangleScalar {
+                values: &pk,
+                map: ColourMap::Viridis,
+                range: (0.0, pmax),
+            },
+        )],
+        Some(Legend {
             map: ColourMap::Viridis,
             range: (0.0, pmax),
             unit: "kPa",
             scale: 1.0,
-        })
-        .with_title(&title(&format!("contact pressure, peak {peak:.1} kPa")))
-        .save_png(o.join("pressure.png"))?;
+        }),
+        &title(&format!("contact pressure, peak {peak:.1} kPa")),
+        o.join("pressure.png"),
+    )?;
     // 4. garment strain map
     let strain: Vec<f64> = cloth
         .triangle_strains()
@@ -1040,79 +1058,67 @@ fn write_outputs(
     // one crumpled triangle (the bra's cup edge under a nipple: 266 %) washed the map out.
     let speak = strain.iter().fold(0.0f64, |m, s| m.max(*s));
     let smax = percentile(&strain, 0.99).max(1e-4);
-    let mut rs = RenderScene::new();
-    rs.add_mesh(MeshLayer::new(
-        skin_now,
-        skin_tris,
-        Colouring::Uniform(skin_colour),
-    ));
-    rs.add_mesh(MeshLayer::new(
-        &cloth.x,
-        &cloth.triangles,
-        Colouring::TriangleScalar {
-            values: &strain,
-            map: ColourMap::Viridis,
-            range: (0.0, smax),
-        },
-    ));
-    rs.render(&view)?
-        .with_legend(Legend {
+    save_picture(
+        &view,
+        vec![
+            MeshLayer::new(skin_now, skin_tris, Colouring::Uniform(skin_colour)),
+            MeshLayer::new(
+                &cloth.x,
+                &cloth.triangles,
+                Colouring::TriangleScalar {
+                    values: &strain,
+                    map: ColourMap::Viridis,
+                    range: (0.0, smax),
+                },
+            ),
+        ],
+        Some(Legend {
             map: ColourMap::Viridis,
             range: (0.0, smax * 100.0),
             unit: "% strain",
             scale: 1.0,
-        })
-        .with_title(&title(&format!(
-            "garment strain, peak {:.0} %",
-            100.0 * speak
-        )))
-        .save_png(o.join("strain.png"))?;
+        }),
+        &title(&format!("garment strain, peak {:.0} %", 100.0 * speak)),
+        o.join("strain.png"),
+    )?;
     // 5. with and without soft tissue (compare_rigid): the garment on the rigid body, and the
     //    soft-tissue garment coloured by how deep it sank below the unloaded skin
     if let Some((rigid_x, sink, skin_rest)) = rigid {
         snug_output::write_obj(o.join("garment_rigid.obj"), rigid_x, &cloth.triangles, None)?;
-        let mut rs = RenderScene::new();
-        rs.add_mesh(MeshLayer::new(
-            skin_rest,
-            skin_tris,
-            Colouring::Uniform(skin_colour),
-        ));
-        rs.add_mesh(MeshLayer::new(
-            rigid_x,
-            &cloth.triangles,
-            Colouring::Uniform(cloth_colour),
-        ));
-        rs.render(&view)?
-            .with_title(&format!("{}: garment on the rigid body", scene.name))
-            .save_png(o.join("garment_rigid.png"))?;
+        save_picture(
+            &view,
+            vec![
+                MeshLayer::new(skin_rest, skin_tris, Colouring::Uniform(skin_colour)),
+                MeshLayer::new(rigid_x, &cloth.triangles, Colouring::Uniform(cloth_colour)),
+            ],
+            None,
+            &format!("{}: garment on the rigid body", scene.name),
+            o.join("garment_rigid.png"),
+        )?;
         let top = sink.iter().fold(1e-4f64, |m, s| m.max(*s));
-        let mut rs = RenderScene::new();
-        rs.add_mesh(MeshLayer::new(
-            skin_now,
-            skin_tris,
-            Colouring::Uniform(skin_colour),
-        ));
-        rs.add_mesh(MeshLayer::new(
-            &cloth.x,
-            &cloth.triangles,
-            Colouring::VertexScalar {
-                values: sink,
-                map: ColourMap::Viridis,
-                range: (0.0, top),
-            },
-        ));
-        rs.render(&view)?
-            .with_legend(Legend {
+        save_picture(
+            &view,
+            vec![
+                MeshLayer::new(skin_now, skin_tris, Colouring::Uniform(skin_colour)),
+                MeshLayer::new(
+                    &cloth.x,
+                    &cloth.triangles,
+                    Colouring::VertexScalar {
+                        values: sink,
+                        map: ColourMap::Viridis,
+                        range: (0.0, top),
+                    },
+                ),
+            ],
+            Some(Legend {
                 map: ColourMap::Viridis,
                 range: (0.0, top),
                 unit: "mm",
                 scale: 1000.0,
-            })
-            .with_title(&format!(
-                "{}: garment depth below the unloaded skin",
-                scene.name
-            ))
-            .save_png(o.join("garment_sink.png"))?;
+            }),
+            &format!("{}: garment depth below the unloaded skin", scene.name),
+            o.join("garment_sink.png"),
+        )?;
     }
     // 6. animation
     GlbAnimation::new(times)
