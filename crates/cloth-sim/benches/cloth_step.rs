@@ -1,28 +1,15 @@
 //! One implicit cloth step at dt = 1/60 s for a ~2,000- and a ~10,000-vertex skirt (cotton,
 //! pinned at four waist points), with warm-started CG and with sparse Cholesky.
 
-use cloth_sim::garments::{self, Placement, TubeSize};
-use cloth_sim::{CgSettings, Cloth, ClothBuilder, ClothParams, Fabric, LinearSolver};
+#[path = "common/bench_skirt.rs"]
+mod bench_skirt;
+use bench_skirt::bench_skirt;
+use cloth_sim::{CgSettings, Cloth, LinearSolver};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 
 fn skirt(resolution: f64, solver: LinearSolver) -> Cloth {
-    let size = TubeSize {
-        top_circumference: 0.9,
-        bottom_circumference: 1.1,
-        length: 0.5,
-    };
-    let g = garments::tube(size, resolution, Placement::default()).expect("tube");
-    let params = ClothParams {
-        solver,
-        air_drag: 1.0,
-        ..Default::default()
-    };
-    let mut c = ClothBuilder::new(g, Fabric::preset("cotton").expect("cotton"))
-        .params(params)
-        .pin_suggested()
-        .build()
-        .expect("build");
+    let mut c = bench_skirt(resolution, solver);
     for _ in 0..10 {
         c.step(1.0 / 60.0).expect("warm-up");
     }

@@ -3,8 +3,10 @@
 //! [cg|cholesky] [STEPS]` (defaults: 0.0165 m ≈ 2,176 vertices, Cholesky, 200 steps; 0.0074 m
 //! gives the 10,350-vertex skirt).
 
-use cloth_sim::garments::{self, Placement, TubeSize};
-use cloth_sim::{CgSettings, ClothBuilder, ClothParams, Fabric, LinearSolver};
+#[path = "../benches/common/bench_skirt.rs"]
+mod bench_skirt;
+use bench_skirt::bench_skirt;
+use cloth_sim::{CgSettings, LinearSolver};
 use std::time::Instant;
 
 fn main() {
@@ -19,22 +21,7 @@ fn main() {
         _ => LinearSolver::Cholesky,
     };
     let steps: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(200);
-    let size = TubeSize {
-        top_circumference: 0.9,
-        bottom_circumference: 1.1,
-        length: 0.5,
-    };
-    let g = garments::tube(size, res, Placement::default()).expect("tube");
-    let params = ClothParams {
-        solver,
-        air_drag: 1.0,
-        ..Default::default()
-    };
-    let mut c = ClothBuilder::new(g, Fabric::preset("cotton").expect("cotton"))
-        .params(params)
-        .pin_suggested()
-        .build()
-        .expect("build");
+    let mut c = bench_skirt(res, solver);
     let mut times = Vec::with_capacity(steps);
     let mut its = 0;
     for _ in 0..steps {
