@@ -78,9 +78,43 @@ pub struct Cloth {
 
 #[derive(Debug)]
 struct Morph {
-    from: Vec<[DVec3; 3]>,
-    to: Vec<[DVec3; 3]>,
+    shapes: MorphShapes,
     applied: f64,
+}
+
+/// What a reshaping fit-in interpolates.
+#[derive(Debug)]
+enum MorphShapes {
+    /// 3D corners to 3D corners (rest shapes given in 3D, or the garment's own geometry):
+    /// both near the body and alike in orientation; each blend is flattened.
+    Corners {
+        from: Vec<[DVec3; 3]>,
+        to: Vec<[DVec3; 3]>,
+    },
+    /// 3D start corners to a pattern: each start shape is flattened and turned onto its
+    /// pattern triangle ([`align_onto`]), then blended in the pattern's plane, so the rest
+    /// shape ends on the pattern with warp and weft along the pattern's.
+    Planar {
+        from: Vec<[DVec2; 3]>,
+        to: Vec<[DVec2; 3]>,
+    },
+}
+
+/// `f` turned (no reflection) and moved to best match `t` in the least-squares sense (2D
+/// Procrustes): a morph from `f` to `t` then interpolates two like-oriented shapes, so its
+/// material directions (warp, weft) go smoothly to those of `t` and it never passes through
+/// a degenerate triangle when the two have the same handedness.
+fn align_onto(f: [DVec2; 3], t: [DVec2; 3]) -> [DVec2; 3] {
+    let cf = (f[0] + f[1] + f[2]) / 3.0;
+    let ct = (t[0] + t[1] + t[2]) / 3.0;
+    let (mut dot, mut cross) = (0.0, 0.0);
+    for i in 0..3 {
+        let (a, b) = (f[i] - cf, t[i] - ct);
+        dot += a.dot(b);
+        cross += a.perp_dot(b);
+    }
+    let rot = DVec2::from_angle(cross.atan2(dot));
+    f.map(|p| ct + rot.rotate(p - cf))
 }
 
 /// A contact hold for one cloth step (see [`Cloth::set_contact_constraints`]).
@@ -135,10 +169,13 @@ impl ClothBuilder {
     }
 
     /// A fit-in that reshapes instead of scaling: during `params.fit_in` (required) each
-    /// triangle's rest shape goes linearly, corner by corner, from these three 3D corners to
-    /// its rest shape (the fit-in's progress `min(t / duration, 1)`; its `initial_scale` still
-    /// scales on top, 1 for a pure reshape). With `from` the start geometry, a garment whose
-    /// parts are shortened by different amounts starts unstrained and tightens smoothly.
+    /// triangle's rest shape goes linearly, corner by corner, from these three 3D corners
+    /// (flattened, then turned and moved onto the rest shape) to its rest shape: the pattern,
+    /// [`ClothBuilder::rest_shapes`] or its geometry (the fit-in's progress
+    /// `min(t / duration, 1)`; its `initial_scale` still scales on top, 1 for a pure reshape).
+    /// With `from` the start geometry, a garment whose parts are shortened by different
+    /// amounts, or a pattern garment started on a body, starts unstrained and tightens
+    /// smoothly, its warp and weft ending along the pattern's.
     #[must_use]
     pub fn fit_in_from(mut self, from: Vec<[DVec3; 3]>) -> Self {
         self.rest_from = Some(from);
@@ -322,18 +359,6 @@ impl Cloth {
                 ));
             }
         }
-        // The corners a reshaping fit-in goes to (rest_shapes, else the garment's geometry).
-        let morph = rest_from.map(|from| {
-            let to: Vec<[DVec3; 3]> = match &rest_shapes {
-                Some(r) => r.clone(),
-                None => g
-                    .triangles
-                    .iter()
-                    .map(|t| t.map(|i| g.positions[i as usize]))
-                    .collect(),
-            };
-            (from, to)
-        });
         // Rest shape per triangle.
         let mut rest = Vec::with_capacity(g.triangles.len());
         let mut rest_uv = Vec::with_capacity(g.triangles.len());
@@ -354,6 +379,30 @@ impl Cloth {
             }
             rest_uv.push(uv);
         }
+        // A reshaping fit-in goes from each start shape to the triangle's rest shape: in 3D
+        // to 3D rest shapes or the garment's geometry, in the plane to a pattern.
+        let morph = rest_from.map(|from| match (&rest_shapes, &g.pattern) {
+            (Some(r), _) => MorphShapes::Corners {
+                from,
+                to: r.clone(),
+            },
+            (None, Some(_)) => MorphShapes::Planar {
+                from: from
+                    .iter()
+                    .zip(&rest_uv)
+                    .map(|(f, t)| align_onto(flatten(*f), *t))
+                    .collect(),
+                to: rest_uv.clone(),
+            },
+            (None, None) => MorphShapes::Corners {
+                from,
+                to: g
+                    .triangles
+                    .iter()
+                    .map(|t| t.map(|i| g.positions[i as usize]))
+                    .collect(),
+            },
+        });
         // Hinges from interior edges (exactly two triangles).
         let mut edges: HashMap<(u32, u32), Vec<(usize, usize)>> = HashMap::new();
         for (k, t) in g.triangles.iter().enumerate() {
@@ -546,10 +595,9 @@ impl Cloth {
             contact_forces: Vec::new(),
             morph: None,
         };
-        if let Some((from, to)) = morph {
+        if let Some(shapes) = morph {
             cloth.morph = Some(Morph {
-                from,
-                to,
+                shapes,
                 applied: f64::NAN,
             });
             cloth.apply_morph(0.0)?;
@@ -569,10 +617,18 @@ impl Cloth {
         if a == m.applied {
             return Ok(());
         }
-        let mut rest = Vec::with_capacity(m.from.len());
-        for (k, (f, g)) in m.from.iter().zip(&m.to).enumerate() {
-            let c = [0, 1, 2].map(|i| f[i].lerp(g[i], a));
-            let uv = flatten(c);
+        let n = match &m.shapes {
+            MorphShapes::Corners { from, .. } => from.len(),
+            MorphShapes::Planar { from, .. } => from.len(),
+        };
+        let mut rest = Vec::with_capacity(n);
+        for k in 0..n {
+            let uv = match &m.shapes {
+                MorphShapes::Corners { from, to } => {
+                    flatten([0, 1, 2].map(|i| from[k][i].lerp(to[k][i], a)))
+                }
+                MorphShapes::Planar { from, to } => [0, 1, 2].map(|i| from[k][i].lerp(to[k][i], a)),
+            };
             let area = 0.5 * (uv[1] - uv[0]).perp_dot(uv[2] - uv[0]).abs();
             match TriangleRest::new(uv).filter(|_| area > 0.0) {
                 Some(r) => rest.push(r),
@@ -1245,6 +1301,73 @@ mod tests {
                 .build()
                 .is_err()
         );
+    }
+
+    /// A pattern panel laid out with its warp along X (so flattening its 3D triangles would
+    /// put the weft there), started 20 % longer along the warp and turned a quarter about Y:
+    /// unstrained at the start; after the reshaping fit-in, held there, it is 20 % stretched
+    /// along the warp and not at all along the weft, i.e. the rest shape went to the
+    /// pattern's, warp to warp.
+    #[test]
+    fn reshaping_fit_in_ends_on_the_pattern_axes() {
+        let mut g = garments::rectangle(0.2, 0.1, 0.02, Placement::default()).expect("rectangle");
+        let lay = glam::DQuat::from_rotation_z(std::f64::consts::FRAC_PI_2);
+        for p in &mut g.positions {
+            *p = lay * *p; // warp (was +Y) now along −X, weft along −Y
+        }
+        let turn = glam::DQuat::from_rotation_y(std::f64::consts::FRAC_PI_2);
+        let start: Vec<DVec3> = g
+            .positions
+            .iter()
+            .map(|p| turn * DVec3::new(1.2 * p.x, p.y, p.z))
+            .collect();
+        let from: Vec<[DVec3; 3]> = g
+            .triangles
+            .iter()
+            .map(|t| t.map(|i| start[i as usize]))
+            .collect();
+        let params = ClothParams {
+            fit_in: Some(crate::FitIn {
+                initial_scale: 1.0,
+                duration: 0.05,
+            }),
+            gravity: DVec3::ZERO,
+            ..ClothParams::default()
+        };
+        let all: Vec<u32> = (0..g.positions.len() as u32).collect();
+        let fabric = Fabric::preset("cotton").expect("cotton");
+        let mut cloth = ClothBuilder::new(g, fabric)
+            .params(params)
+            .initial_positions(start)
+            .fit_in_from(from)
+            .pin(all)
+            .build()
+            .expect("build");
+        assert!(cloth.max_strain().abs() < 1e-9, "{}", cloth.max_strain());
+        for _ in 0..6 {
+            cloth.step(0.01).expect("step");
+        }
+        for [warp, weft, shear] in cloth.triangle_strains() {
+            assert!((warp - 0.2).abs() < 1e-9, "warp {warp}");
+            assert!(weft.abs() < 1e-9, "weft {weft}");
+            assert!(shear.abs() < 1e-9, "shear {shear}");
+        }
+    }
+
+    #[test]
+    fn align_onto_turns_without_reflecting() {
+        let t = [DVec2::ZERO, DVec2::new(1.0, 0.0), DVec2::new(0.0, 2.0)];
+        let rot = DVec2::from_angle(2.5);
+        let f = t.map(|p| rot.rotate(p) + DVec2::new(3.0, -1.0));
+        let a = align_onto(f, t);
+        for i in 0..3 {
+            assert!(a[i].distance(t[i]) < 1e-12, "{a:?}");
+        }
+        // A mirror image keeps its handedness: it is turned, not flipped.
+        let m = t.map(|p| DVec2::new(-p.x, p.y));
+        let a = align_onto(m, t);
+        let area = |q: [DVec2; 3]| (q[1] - q[0]).perp_dot(q[2] - q[0]);
+        assert!((area(a) - area(m)).abs() < 1e-12);
     }
 
     fn start_of(g: &Garment) -> Vec<DVec3> {

@@ -77,6 +77,11 @@ pub struct Garment {
     pub suggested_pins: Vec<u32>,
     /// The placement the generator used.
     pub placement: Placement,
+    /// Per vertex, the point on the garment's own axis it was generated around (the centre of
+    /// its ring: the waist axis for a yoke, a leg's axis for a trouser leg), from which a
+    /// fitting pass can push it out onto a body; a vertex equal to its centre (a flat panel)
+    /// has no such direction. Empty for garments read from a mesh.
+    pub centres: Vec<DVec3>,
 }
 
 impl Garment {
@@ -141,19 +146,26 @@ pub(crate) fn seam_gap(seams: &[[u32; 2]], x: &[DVec3]) -> f64 {
 struct Panels {
     pos: Vec<DVec3>,
     uv: Vec<DVec2>,
+    centres: Vec<DVec3>,
     tris: Vec<[u32; 3]>,
 }
 
 impl Panels {
-    /// Adds an `(nu+1) × (nv+1)` grid; `f(i, j)` gives `(pattern, position)`. Returns the
-    /// index function base.
-    fn grid(&mut self, nu: usize, nv: usize, f: impl Fn(usize, usize) -> (DVec2, DVec3)) -> Grid {
+    /// Adds an `(nu+1) × (nv+1)` grid; `f(i, j)` gives `(pattern, position, centre)` (see
+    /// [`Garment::centres`]). Returns the index function base.
+    fn grid(
+        &mut self,
+        nu: usize,
+        nv: usize,
+        f: impl Fn(usize, usize) -> (DVec2, DVec3, DVec3),
+    ) -> Grid {
         let base = self.pos.len() as u32;
         for j in 0..=nv {
             for i in 0..=nu {
-                let (uv, p) = f(i, j);
+                let (uv, p, c) = f(i, j);
                 self.uv.push(uv);
                 self.pos.push(p);
+                self.centres.push(c);
             }
         }
         let g = Grid { base, nu };
@@ -188,6 +200,7 @@ impl Panels {
             seams,
             suggested_pins: pins,
             placement: pl,
+            centres: self.centres,
         }
     }
 }
@@ -233,7 +246,7 @@ pub fn rectangle(
         let u = width * i as f64 / nu as f64;
         let v = height * j as f64 / nv as f64;
         let pos = placement.centre + e1 * (u - 0.5 * width) + a * (v - 0.5 * height);
-        (DVec2::new(u, v), pos)
+        (DVec2::new(u, v), pos, pos)
     });
     let pins = vec![g.at(0, nv), g.at(nu, nv)];
     Ok(p.finish("rectangle", Vec::new(), pins, placement))
@@ -258,9 +271,9 @@ pub fn band(
         let u = circumference * i as f64 / nu as f64;
         let v = width * j as f64 / nv as f64;
         let th = -PI / 2.0 + TAU * i as f64 / nu as f64;
-        let pos =
-            placement.centre + radius * (th.cos() * e1 + th.sin() * e2) + a * (v - 0.5 * width);
-        (DVec2::new(u, v), pos)
+        let ring = placement.centre + a * (v - 0.5 * width);
+        let pos = ring + radius * (th.cos() * e1 + th.sin() * e2);
+        (DVec2::new(u, v), pos, ring)
     });
     let seams = (0..=nv).map(|j| [g.at(0, j), g.at(nu, j)]).collect();
     Ok(p.finish("band", seams, Vec::new(), placement))
@@ -284,11 +297,14 @@ fn ring_point(centre: DVec3, e1: DVec3, e2: DVec3, r: f64, t: f64) -> DVec3 {
     centre + r * (th.cos() * e1 + th.sin() * e2)
 }
 
-/// Adds one conical tube panel (top at `top`, hanging down the axis), seam at the back.
+/// Adds one conical tube panel (top at `top`, hanging down the axis), seam at the back. Its
+/// ring centres shift by `lean` per metre down (a leg leaning out; zero for a straight tube).
+#[allow(clippy::too_many_arguments)]
 fn add_tube(
     p: &mut Panels,
     seams: &mut Vec<[u32; 2]>,
     top: DVec3,
+    lean: DVec3,
     frame: (DVec3, DVec3, DVec3),
     size: TubeSize,
     nu: usize,
@@ -322,8 +338,8 @@ fn add_tube(
             let sign = if dr > 0.0 { -1.0 } else { 1.0 };
             DVec2::new(rho * th.sin(), sign * rho * th.cos())
         };
-        let ring = top - a * (1.0 - f) * size.length;
-        (uv, ring_point(ring, e1, e2, c / TAU, t))
+        let ring = top + (lean - a) * (1.0 - f) * size.length;
+        (uv, ring_point(ring, e1, e2, c / TAU, t), ring)
     });
     seams.extend((0..=nv).map(|j| [g.at(0, j), g.at(nu, j)]));
     Ok(g)
@@ -345,6 +361,7 @@ pub fn tube(size: TubeSize, resolution: f64, placement: Placement) -> Result<Gar
         &mut p,
         &mut seams,
         placement.centre,
+        DVec3::ZERO,
         frame,
         size,
         nu,
@@ -371,6 +388,15 @@ pub struct TrousersSize {
     pub rise: f64,
     /// Inseam: leg length, crotch to hem.
     pub inseam: f64,
+    /// Distance between the two legs' centres at the crotch (default: the legs' top rings
+    /// side by side, `max(hip / 2π, thigh / π)`); set it to the body's, e.g. for legs apart.
+    #[serde(default)]
+    pub leg_spacing: Option<f64>,
+    /// How far each leg leans out from the axis, degrees (default 0: legs parallel; an A-pose
+    /// figure's legs lean out a few degrees). Only the 3D start shape leans; the pattern is
+    /// the same.
+    #[serde(default)]
+    pub leg_splay_deg: f64,
 }
 
 /// Trousers: a yoke tube (waist → hip) and two leg tubes (thigh → hem). Each leg's top ring is
@@ -386,6 +412,18 @@ pub fn trousers(
     positive("hip", size.hip)?;
     positive("thigh", size.thigh)?;
     positive("rise", size.rise)?;
+    if let Some(s) = size.leg_spacing {
+        positive("leg_spacing", s)?;
+    }
+    if !size.leg_splay_deg.is_finite() || size.leg_splay_deg.abs() >= 45.0 {
+        return Err(bad(
+            "leg_splay_deg",
+            format!(
+                "{} degrees; a leg may lean at most 45 degrees from the axis",
+                size.leg_splay_deg
+            ),
+        ));
+    }
     let mut nu = divisions("hip", size.hip.max(size.waist), resolution, 8)?;
     nu += nu % 2;
     let half = nu / 2;
@@ -402,6 +440,7 @@ pub fn trousers(
         &mut p,
         &mut seams,
         placement.centre,
+        DVec3::ZERO,
         frame,
         yoke,
         nu,
@@ -414,11 +453,33 @@ pub fn trousers(
         length: size.inseam,
     };
     let leg_top = placement.centre - a * size.rise;
-    let off = e1 * (0.5 * size.hip / TAU).max(size.thigh / TAU);
+    let off = e1
+        * size
+            .leg_spacing
+            .map_or((0.5 * size.hip / TAU).max(size.thigh / TAU), |s| 0.5 * s);
+    let lean = e1 * size.leg_splay_deg.to_radians().tan();
     let n0 = p.pos.len();
-    let ga = add_tube(&mut p, &mut seams, leg_top + off, frame, leg, m, resolution)?;
+    let ga = add_tube(
+        &mut p,
+        &mut seams,
+        leg_top + off,
+        lean,
+        frame,
+        leg,
+        m,
+        resolution,
+    )?;
     let nl = (p.pos.len() - n0) / (m + 1) - 1;
-    let gb = add_tube(&mut p, &mut seams, leg_top - off, frame, leg, m, resolution)?;
+    let gb = add_tube(
+        &mut p,
+        &mut seams,
+        leg_top - off,
+        -lean,
+        frame,
+        leg,
+        m,
+        resolution,
+    )?;
     // Outer arcs to the yoke's bottom ring (row 0 of the yoke is its hem).
     for k in 0..=half {
         seams.push([ga.at(k, nl), gy.at(k, 0)]);
@@ -428,8 +489,62 @@ pub fn trousers(
     for t in 0..=(m - half) {
         seams.push([ga.at(half + t, nl), gb.at(m - half - t, nl)]);
     }
+    // Close the seams in the start shape: the yoke's bottom ring lies on the legs' outer arcs
+    // and the two inner arcs meet between the legs. Every seam group moves to its mean; the
+    // move fades out linearly up the yoke (to the waist) and down each leg (to the hem), so the
+    // garment starts sewn (the pattern, i.e. the rest shape, is unchanged).
+    let delta = seam_closing_moves(&p.pos, &seams);
+    let yoke_moves: Vec<DVec3> = (0..=nu).map(|i| delta[gy.at(i, 0) as usize]).collect();
+    for j in 0..=ny {
+        let w = 1.0 - j as f64 / ny as f64;
+        for (i, d) in yoke_moves.iter().enumerate() {
+            p.pos[gy.at(i, j) as usize] += *d * w;
+        }
+    }
+    for g in [ga, gb] {
+        let moves: Vec<DVec3> = (0..=m).map(|k| delta[g.at(k, nl) as usize]).collect();
+        for j in 0..=nl {
+            let w = j as f64 / nl as f64;
+            for (k, d) in moves.iter().enumerate() {
+                p.pos[g.at(k, j) as usize] += *d * w;
+            }
+        }
+    }
     let pins = (0..4).map(|k| gy.at(k * nu / 4, ny)).collect();
     Ok(p.finish("trousers", seams, pins, placement))
+}
+
+/// For each vertex, the move to the mean position of the vertices joined to it by seams
+/// (directly or through a chain of seam pairs; zero for unsewn vertices): applied to all, it
+/// closes every seam.
+#[must_use]
+pub fn seam_closing_moves(pos: &[DVec3], seams: &[[u32; 2]]) -> Vec<DVec3> {
+    let n = pos.len();
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    for &[a, b] in seams {
+        let (ra, rb) = (root(&mut parent, a as usize), root(&mut parent, b as usize));
+        if ra != rb {
+            parent[ra.max(rb)] = ra.min(rb);
+        }
+    }
+    let mut sum = vec![(DVec3::ZERO, 0usize); n];
+    let roots: Vec<usize> = (0..n).map(|i| root(&mut parent, i)).collect();
+    for (i, &r) in roots.iter().enumerate() {
+        sum[r].0 += pos[i];
+        sum[r].1 += 1;
+    }
+    roots
+        .iter()
+        .enumerate()
+        .map(|(i, &r)| sum[r].0 / sum[r].1 as f64 - pos[i])
+        .collect()
 }
 
 /// Sizes of a bra, m.
@@ -480,6 +595,7 @@ pub fn bra(size: BraSize, resolution: f64, placement: Placement) -> Result<Garme
         (
             DVec2::new(size.underbust * t, v),
             ring_point(bottom + a * v, e1, e2, r, t),
+            bottom + a * v,
         )
     });
     seams.extend((0..=nv).map(|j| [gb.at(0, j), gb.at(nu, j)]));
@@ -498,7 +614,11 @@ pub fn bra(size: BraSize, resolution: f64, placement: Placement) -> Result<Garme
             let base = ring_point(top, e1, e2, r, tt);
             let radial = (base - top).normalize_or_zero();
             let bulge = depth * (PI * t).sin() * profile;
-            (uv, base + a * (0.8 * hgt) + radial * bulge)
+            (
+                uv,
+                base + a * (0.8 * hgt) + radial * bulge,
+                top + a * (0.8 * hgt),
+            )
         });
         for k in 0..=nc {
             seams.push([gc.at(k, 0), gb.at(start + k, nv)]);
@@ -527,6 +647,90 @@ mod tests {
         assert!(band(0.2, f64::NAN, 0.01, 0.035, pl).is_err());
     }
 
+    fn trousers_size(leg_spacing: Option<f64>, leg_splay_deg: f64) -> TrousersSize {
+        TrousersSize {
+            waist: 0.7,
+            hip: 0.9,
+            thigh: 0.5,
+            hem: 0.3,
+            rise: 0.28,
+            inseam: 0.4,
+            leg_spacing,
+            leg_splay_deg,
+        }
+    }
+
+    /// Every ring vertex lies in its ring's plane (perpendicular to the axis through its
+    /// centre) at the ring's radius; the trouser legs' centres sit at ±leg_spacing / 2 at the
+    /// crotch and lean out by `leg_splay_deg` (the crotch and hem rows only: the rows next to
+    /// the yoke are moved to close the seams).
+    #[test]
+    fn ring_centres_are_the_rings_axes() {
+        let pl = Placement::default();
+        let b = band(0.3, 0.04, 0.01, 0.05, pl).expect("band");
+        for (p, c) in b.positions.iter().zip(&b.centres) {
+            assert!(((*p - *c).length() - 0.05).abs() < 1e-12);
+            assert!((*p - *c).dot(DVec3::Y).abs() < 1e-12);
+        }
+        let t = tube(
+            TubeSize {
+                top_circumference: 0.6,
+                bottom_circumference: 0.9,
+                length: 0.4,
+            },
+            0.02,
+            pl,
+        )
+        .expect("tube");
+        for (p, c) in t.positions.iter().zip(&t.centres) {
+            assert!((*p - *c).dot(DVec3::Y).abs() < 1e-12);
+            assert!(c.x.abs() < 1e-12 && c.z.abs() < 1e-12);
+            let r = (*p - *c).length();
+            assert!((0.6 / TAU - 1e-9..=0.9 / TAU + 1e-9).contains(&r), "{r}");
+        }
+        let (spacing, splay) = (0.24, 10.0_f64);
+        let g = trousers(trousers_size(Some(spacing), splay), 0.02, pl).expect("trousers");
+        let crotch = -0.28;
+        let hem = crotch - 0.4;
+        let leg_centres: Vec<DVec3> = g
+            .centres
+            .iter()
+            .copied()
+            .filter(|c| c.x.abs() > 1e-9)
+            .collect();
+        assert!(!leg_centres.is_empty());
+        for c in &leg_centres {
+            // on one of the two leaning axes
+            let expect = 0.5 * spacing + (crotch - c.y) * splay.to_radians().tan();
+            assert!((c.x.abs() - expect).abs() < 1e-9, "{c:?}");
+        }
+        let at_hem = leg_centres
+            .iter()
+            .filter(|c| (c.y - hem).abs() < 1e-9)
+            .count();
+        assert!(at_hem > 0);
+        // Hem rings are untouched by the seam closing: at the leg's hem radius.
+        for (p, c) in g.positions.iter().zip(&g.centres) {
+            if (c.y - hem).abs() < 1e-9 {
+                assert!(((*p - *c).length() - 0.3 / TAU).abs() < 1e-9);
+            }
+        }
+        assert!(g.max_seam_gap(&g.positions) < 1e-12, "starts sewn");
+        // The default: legs side by side, parallel.
+        let d = trousers(trousers_size(None, 0.0), 0.02, pl).expect("trousers");
+        let xs: Vec<f64> = d
+            .centres
+            .iter()
+            .map(|c| c.x.abs())
+            .filter(|&x| x > 1e-9)
+            .collect();
+        let want = (0.5 * 0.9 / TAU).max(0.5 / TAU);
+        assert!(xs.iter().all(|x| (x - want).abs() < 1e-9), "{want}");
+        assert!(trousers(trousers_size(Some(-0.1), 0.0), 0.02, pl).is_err());
+        assert!(trousers(trousers_size(None, 50.0), 0.02, pl).is_err());
+        assert!(trousers(trousers_size(None, f64::NAN), 0.02, pl).is_err());
+    }
+
     #[test]
     fn generators_produce_consistent_meshes() {
         let pl = Placement::default();
@@ -551,6 +755,8 @@ mod tests {
                     hem: 0.4,
                     rise: 0.25,
                     inseam: 0.75,
+                    leg_spacing: None,
+                    leg_splay_deg: 0.0,
                 },
                 0.04,
                 pl,
@@ -574,6 +780,7 @@ mod tests {
             assert!(g.seams.iter().flatten().all(|&i| i < n), "{}", g.name);
             assert!(g.suggested_pins.iter().all(|&i| i < n), "{}", g.name);
             assert_eq!(g.pattern.as_ref().map(Vec::len), Some(g.vertex_count()));
+            assert_eq!(g.centres.len(), g.vertex_count(), "{}", g.name);
         }
         // Bands and tubes start closed.
         assert!(gs[1].max_seam_gap(&gs[1].positions) < 1e-12);

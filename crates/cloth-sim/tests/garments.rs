@@ -148,6 +148,8 @@ fn trousers_and_bra_simulate() {
             hem: 0.4,
             rise: 0.25,
             inseam: 0.75,
+            leg_spacing: None,
+            leg_splay_deg: 0.0,
         },
         0.04,
         pl,
@@ -165,7 +167,10 @@ fn trousers_and_bra_simulate() {
     )
     .expect("bra");
     for (g, fabric) in [(t, "denim"), (b, "power-net")] {
+        // Both generators start sewn (the trousers' yoke hem lies on the legs' outer arcs and
+        // the inner arcs meet between the legs); the seams must stay closed.
         let gap0 = g.max_seam_gap(&g.positions);
+        assert!(gap0 < 1e-9, "{fabric}: starts open by {gap0} m");
         let params = ClothParams {
             air_drag: 1.0,
             damping: Damping::default(),
@@ -180,8 +185,8 @@ fn trousers_and_bra_simulate() {
             c.step(1.0 / 60.0).expect("step");
         }
         assert!(
-            c.max_seam_gap() < 0.2 * gap0.max(1e-3),
-            "{fabric}: gap {} (was {gap0})",
+            c.max_seam_gap() < 1e-3,
+            "{fabric}: gap {} m after 90 steps",
             c.max_seam_gap()
         );
     }
