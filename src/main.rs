@@ -128,7 +128,19 @@ fn real_main() -> Result<()> {
                     f.fit_in_initial_scale
                 );
             }
-            if let Some(f) = shell {
+            if let Some(f) = shell.filter(|f| f.start_stretch_max.is_some()) {
+                say!(
+                    "started on the body: {} vertices, {} moved out along their rays and {} \
+                     along the skin normal to {:.4} m off the skin (max move {:.4} m); the \
+                     fit-in reshapes them to the pattern (largest start stretch {:.2})",
+                    f.vertices,
+                    f.pushed_along_rays,
+                    f.pushed_out,
+                    f.clearance_m,
+                    f.max_push_m,
+                    f.start_stretch_max.unwrap_or(1.0)
+                );
+            } else if let Some(f) = shell {
                 say!(
                     "fitted shell: {} vertices, {} pushed out to {:.4} m off the skin (max push \
                      {:.4} m, closest before {:?} m), rest scale {:.4}",

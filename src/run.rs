@@ -521,9 +521,31 @@ pub fn build_cloth_fitted(
         }
     }
     .context("in `garment.shape`")?;
-    let garment = crate::shell::clip_range(garment, g.clip_below, g.clip_above)?;
+    let mut garment = crate::shell::clip_range(garment, g.clip_below, g.clip_above)?;
+    let mut start_on_body = None;
+    if let Some(clearance) = g.start_on_body {
+        let (skin, tris) = rest_skin(body);
+        let fit =
+            crate::shell::start_on_body(&mut garment, &skin, tris, clearance, params.size_factor)?;
+        // Reshaped from where it starts (no triangle strained) to its pattern × size_factor:
+        // the rest scale starts at 1 / size_factor so that the start shape is exact.
+        params.fit_in = Some(cloth_sim::FitIn {
+            initial_scale: 1.0 / params.size_factor,
+            duration: params.fit_in.map_or(0.5, |f| f.duration),
+        });
+        start_on_body = Some(garment.positions.clone());
+        shell_fit = Some(fit);
+    }
     let fabric = scene.fabric()?;
     let mut b = ClothBuilder::new(garment.clone(), fabric).params(params);
+    if let Some(start) = start_on_body {
+        let from: Vec<[DVec3; 3]> = garment
+            .triangles
+            .iter()
+            .map(|t| t.map(|i| start[i as usize]))
+            .collect();
+        b = b.fit_in_from(from).initial_positions(start);
+    }
     if let Some((rest, pins)) = shell {
         let start = garment.positions.clone();
         let from: Vec<[DVec3; 3]> = garment

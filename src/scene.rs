@@ -143,6 +143,15 @@ pub struct GarmentSpec {
     /// keep everything. With `clip_below`, the garment between the two.
     #[serde(default)]
     pub clip_above: Option<f64>,
+    /// `Some(clearance)`, m: start a procedural garment (Band, Tube, Trousers, Bra) on the
+    /// body instead of scaled up around it. It is generated at its size on its placement; each
+    /// vertex inside the skin moves out along the ray from its ring centre (a leg's axis for a
+    /// trouser leg) to `clearance` outside, any left inside or nearer goes out along the skin
+    /// normal, and the fit-in starts from the rest scale at which no edge is stretched and
+    /// shrinks to the garment's size (counted in `report.garment.shell_fit`). Pins and
+    /// handles start where the vertices were moved to (a bra's straps on the shoulders).
+    #[serde(default)]
+    pub start_on_body: Option<f64>,
 }
 
 fn default_ease() -> f64 {
@@ -432,6 +441,27 @@ impl Scene {
             }
             if !(0.0..0.5).contains(&clearance) {
                 bail!("field `garment.shape.clearance` = {clearance}: use a gap in [0, 0.5) m");
+            }
+        }
+        if let Some(c) = self.garment.start_on_body {
+            if !matches!(
+                self.garment.shape,
+                GarmentShape::Band { .. }
+                    | GarmentShape::Tube(_)
+                    | GarmentShape::Trousers(_)
+                    | GarmentShape::Bra(_)
+            ) {
+                bail!(
+                    "field `garment.start_on_body` applies to the procedural Band, Tube, \
+                     Trousers and Bra; the fitted shapes and OBJ shells are put on by their own \
+                     rule: remove the field"
+                );
+            }
+            if !(c > 0.0 && c < 0.05) {
+                bail!(
+                    "field `garment.start_on_body` = Some({c}): use a clearance in (0, 0.05) m \
+                     (a few mm)"
+                );
             }
         }
         if let CameraSpec::Along { direction, up } = self.camera {

@@ -5,18 +5,28 @@ use anyhow::{Result, bail};
 use cloth_sim::Garment;
 use coupling::{Dph, PrismBand};
 use glam::{DVec2, DVec3};
+use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::HashMap;
 
-/// How a [`crate::scene::GarmentShape::FittedObj`] shell was put on the body.
+/// How a garment was started on the body: a [`crate::scene::GarmentShape::FittedObj`] shell,
+/// or a procedural garment with `garment.start_on_body`.
 #[derive(Clone, Copy, Debug, Serialize, PartialEq, Default)]
 pub struct ShellFit {
     /// Shell vertices after subdivision (before clipping).
     pub vertices: usize,
+    /// Vertices that started inside the skin and were moved out along the ray from their
+    /// ring centre (`start_on_body` only; 0 for a shell).
+    pub pushed_along_rays: usize,
+    /// `start_on_body` only: the largest ratio of a start edge's length to its final rest
+    /// length (pattern × size factor), i.e. how far the body stretches the garment at the end
+    /// of the fit-in if it stayed put; the fit-in reshapes from the start shape to that.
+    pub start_stretch_max: Option<f64>,
     /// Vertices that started inside the skin or closer to it than `clearance_m`, pushed out
-    /// along the skin's normal.
+    /// along the skin's normal (for `start_on_body`: moved after the ray pass, by the normal
+    /// pushes, the crease pushes or the seam closing).
     pub pushed_out: usize,
-    /// Largest such push, m.
+    /// Largest such push, m (for `start_on_body`: the largest total move of a vertex).
     pub max_push_m: f64,
     /// The clearance they were pushed to, m.
     pub clearance_m: f64,
@@ -54,6 +64,10 @@ pub fn subdivide(mut g: Garment, levels: u32) -> Result<Garment> {
                     let pa = g.positions[a as usize];
                     let pb = g.positions[b as usize];
                     g.positions.push(0.5 * (pa + pb));
+                    if g.centres.len() + 1 == g.positions.len() {
+                        let c = 0.5 * (g.centres[a as usize] + g.centres[b as usize]);
+                        g.centres.push(c);
+                    }
                     if let Some(p) = g.pattern.as_mut() {
                         let uv: DVec2 = 0.5 * (p[a as usize] + p[b as usize]);
                         p.push(uv);
@@ -121,12 +135,249 @@ pub fn push_outside(
     }
     Ok(ShellFit {
         vertices: g.positions.len(),
+        pushed_along_rays: 0,
+        start_stretch_max: None,
         pushed_out: moved.iter().filter(|&&m| m).count(),
         max_push_m: max_push,
         clearance_m: clearance,
         min_distance_before_m: min_before,
         rest_scale: 1.0,
     })
+}
+
+/// Where the ray `origin + t·dir` (`dir` unit) crosses the skin, `t > 0`, ascending; hits
+/// closer than 1 nm to each other (a shared edge or vertex) count once.
+fn ray_crossings(origin: DVec3, dir: DVec3, skin: &[DVec3], skin_tris: &[[u32; 3]]) -> Vec<f64> {
+    let mut ts = Vec::new();
+    for t in skin_tris {
+        let [a, b, c] = t.map(|i| skin[i as usize]);
+        // Möller–Trumbore, half-open on two edges so a ray through a shared edge counts once.
+        let (e1, e2) = (b - a, c - a);
+        let p = dir.cross(e2);
+        let det = e1.dot(p);
+        if det.abs() < 1e-14 {
+            continue;
+        }
+        let inv = 1.0 / det;
+        let s = origin - a;
+        let u = s.dot(p) * inv;
+        if !(0.0..1.0).contains(&u) {
+            continue;
+        }
+        let q = s.cross(e1);
+        let v = dir.dot(q) * inv;
+        if v < 0.0 || u + v >= 1.0 {
+            continue;
+        }
+        let t = e2.dot(q) * inv;
+        if t > 0.0 {
+            ts.push(t);
+        }
+    }
+    ts.sort_by(f64::total_cmp);
+    // A ray through a shared edge or vertex hits each triangle there: one crossing.
+    ts.dedup_by(|b, a| (*b - *a).abs() < 1e-9);
+    ts
+}
+
+/// Starts a procedural garment on the body from the inside out: every vertex inside the skin
+/// (an odd number of skin crossings beyond it along the ray from its ring centre,
+/// [`Garment::centres`], through it) moves out along that ray to `clearance` beyond the first
+/// crossing; then every vertex still inside or closer than `clearance` goes out along the skin
+/// normal ([`push_outside`]), and so does every edge or triangle whose midpoint is (an edge
+/// across a crease); seam partners pushed apart meet at their mean. Returns the fit. A push
+/// longer than 10 cm is an error (the garment is not on this part of the body).
+pub fn start_on_body(
+    g: &mut Garment,
+    skin: &[DVec3],
+    skin_tris: &[[u32; 3]],
+    clearance: f64,
+    size_factor: f64,
+) -> Result<ShellFit> {
+    if g.centres.len() != g.positions.len() {
+        bail!(
+            "`garment.start_on_body`: garment `{}` has no ring centres to push it out from; it \
+             applies to the procedural Band, Tube, Trousers and Bra",
+            g.name
+        );
+    }
+    let Some(pattern) = g.pattern.clone() else {
+        bail!(
+            "`garment.start_on_body`: garment `{}` has no pattern",
+            g.name
+        );
+    };
+    let original = g.positions.clone();
+    let moved: Vec<Option<(DVec3, f64)>> = g
+        .positions
+        .par_iter()
+        .zip(&g.centres)
+        .map(|(&p, &c)| {
+            let r = p - c;
+            let len = r.length();
+            if len < 1e-9 {
+                return None;
+            }
+            let dir = r / len;
+            let ts = ray_crossings(c, dir, skin, skin_tris);
+            let beyond: Vec<f64> = ts.into_iter().filter(|&t| t > len).collect();
+            if beyond.len() % 2 == 1 {
+                let to = c + dir * (beyond[0] + clearance);
+                Some((to, to.distance(p)))
+            } else {
+                None
+            }
+        })
+        .collect();
+    let mut pushed = 0;
+    for (i, m) in moved.iter().enumerate() {
+        if let Some((to, d)) = m {
+            if *d > 0.1 {
+                bail!(
+                    "`garment.start_on_body`: garment vertex {i} at {:.3?} m would move {d:.3} m \
+                     to get outside the skin; the garment is not on this part of the body \
+                     (check `garment.placement` and the sizes)",
+                    g.positions[i].to_array()
+                );
+            }
+            g.positions[i] = *to;
+            pushed += 1;
+        }
+    }
+    let after_rays = g.positions.clone();
+    // Seam partners pushed onto different surfaces (a crotch seam's two inner arcs onto the
+    // two thighs) meet again at their mean; after the second normal push coincident partners
+    // stay coincident (the push depends on the position only).
+    close_seams(g);
+    push_outside(g, skin, skin_tris, clearance)?;
+    push_spans_outside(g, skin, skin_tris, clearance)?;
+    close_seams(g);
+    push_outside(g, skin, skin_tris, clearance)?;
+    let mut scale: f64 = 1.0;
+    for t in &g.triangles {
+        for e in 0..3 {
+            let (a, b) = (t[e] as usize, t[(e + 1) % 3] as usize);
+            let rest = pattern[a].distance(pattern[b]) * size_factor;
+            if rest > 1e-12 {
+                scale = scale.max(g.positions[a].distance(g.positions[b]) / rest);
+            }
+        }
+    }
+    // Closest approach before any push (the first normal push's own figure is after the rays).
+    let band = PrismBand::new((4.0 * clearance).max(0.01), 0.05)?;
+    let mut hits = Vec::new();
+    Dph::build(skin, skin_tris, band)?.query_batch(&original, &mut hits);
+    let min_before = hits
+        .iter()
+        .flatten()
+        .map(|h| h.signed_distance)
+        .reduce(f64::min);
+    if !hits
+        .iter()
+        .flatten()
+        .any(|h| h.signed_distance < clearance + 0.01)
+    {
+        let mut after = Vec::new();
+        Dph::build(skin, skin_tris, band)?.query_batch(&g.positions, &mut after);
+        if !after
+            .iter()
+            .flatten()
+            .any(|h| h.signed_distance < clearance + 0.01)
+        {
+            bail!(
+                "`garment.start_on_body`: no vertex of garment `{}` is within 1 cm of the skin; \
+                 it is not on the body (check `garment.placement` and the sizes)",
+                g.name
+            );
+        }
+    }
+    let moved_by = |from: &[DVec3]| {
+        g.positions
+            .iter()
+            .zip(from)
+            .filter(|(p, q)| p.distance(**q) > 1e-12)
+            .count()
+    };
+    Ok(ShellFit {
+        vertices: g.positions.len(),
+        pushed_along_rays: pushed,
+        start_stretch_max: Some(scale),
+        pushed_out: moved_by(&after_rays),
+        max_push_m: g
+            .positions
+            .iter()
+            .zip(&original)
+            .map(|(p, q)| p.distance(*q))
+            .fold(0.0, f64::max),
+        clearance_m: clearance,
+        min_distance_before_m: min_before,
+        rest_scale: size_factor,
+    })
+}
+
+/// Moves every group of vertices joined by seams to the group's mean position.
+fn close_seams(g: &mut Garment) {
+    let moves = cloth_sim::garments::seam_closing_moves(&g.positions, &g.seams);
+    for (p, d) in g.positions.iter_mut().zip(moves) {
+        *p += d;
+    }
+}
+
+/// Moves the vertices of every cloth edge and triangle whose midpoint or centroid (the
+/// contact's subdivision points) lies inside the skin or nearer than `clearance` (an edge
+/// bridging a crease, e.g. across the crotch) out along the skin normal there, each vertex by
+/// the largest push any of its edges or triangles asks for; up to four passes.
+fn push_spans_outside(
+    g: &mut Garment,
+    skin: &[DVec3],
+    skin_tris: &[[u32; 3]],
+    clearance: f64,
+) -> Result<()> {
+    let band = PrismBand::new((4.0 * clearance).max(0.01), 0.05)?;
+    let dph = Dph::build(skin, skin_tris, band)?;
+    let mut spans: Vec<Vec<u32>> = g.triangles.iter().map(|t| t.to_vec()).collect();
+    let mut edges: Vec<(u32, u32)> = g
+        .triangles
+        .iter()
+        .flat_map(|t| (0..3).map(move |e| (t[e].min(t[(e + 1) % 3]), t[e].max(t[(e + 1) % 3]))))
+        .collect();
+    edges.sort_unstable();
+    edges.dedup();
+    spans.extend(edges.iter().map(|&(a, b)| vec![a, b]));
+    let (mut points, mut hits) = (Vec::new(), Vec::new());
+    for _ in 0..4 {
+        points.clear();
+        points.extend(
+            spans.iter().map(|s| {
+                s.iter().map(|&i| g.positions[i as usize]).sum::<DVec3>() / s.len() as f64
+            }),
+        );
+        dph.query_batch(&points, &mut hits);
+        let mut push = vec![DVec3::ZERO; g.positions.len()];
+        let mut any = false;
+        for (s, h) in spans.iter().zip(&hits) {
+            if let Some(h) = h {
+                if h.signed_distance < clearance - 1e-9 {
+                    let d = h.normal * (clearance - h.signed_distance);
+                    for &i in s {
+                        if d.length_squared() > push[i as usize].length_squared() {
+                            push[i as usize] = d;
+                        }
+                    }
+                    any = true;
+                }
+            }
+        }
+        if !any {
+            break;
+        }
+        for (i, d) in push.iter().enumerate() {
+            if *d != DVec3::ZERO {
+                g.positions[i] += *d;
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Keeps the triangles whose vertices all lie in `[below, above]` along the placement axis
@@ -185,6 +436,15 @@ pub fn clip_range(g: Garment, below: Option<f64>, above: Option<f64>) -> Result<
         }
     }
     let remap = |i: u32| map[i as usize];
+    let mut centres = Vec::new();
+    if g.centres.len() == g.positions.len() {
+        centres = vec![DVec3::ZERO; positions.len()];
+        for (old, &new) in map.iter().enumerate() {
+            if new != u32::MAX {
+                centres[new as usize] = g.centres[old];
+            }
+        }
+    }
     Ok(Garment {
         triangles: tris.iter().map(|t| t.map(remap)).collect(),
         seams: g
@@ -201,6 +461,7 @@ pub fn clip_range(g: Garment, below: Option<f64>, above: Option<f64>) -> Result<
             .collect(),
         positions,
         pattern,
+        centres,
         ..g
     })
 }
@@ -271,6 +532,111 @@ mod tests {
             subdivide(tube(), 1).is_err(),
             "a tube with seams is refused"
         );
+    }
+
+    /// A closed elliptic cylinder (semi-axes 0.12 × 0.08 m, y in [0.8, 1.2], capped),
+    /// outward-facing triangles.
+    fn elliptic_body() -> (Vec<DVec3>, Vec<[u32; 3]>) {
+        let (na, rings) = (48u32, 9u32);
+        let mut p = Vec::new();
+        for j in 0..rings {
+            let y = 0.8 + 0.4 * f64::from(j) / f64::from(rings - 1);
+            for i in 0..na {
+                let th = std::f64::consts::TAU * f64::from(i) / f64::from(na);
+                p.push(DVec3::new(0.12 * th.cos(), y, 0.08 * th.sin()));
+            }
+        }
+        let (bottom, top) = (p.len() as u32, p.len() as u32 + 1);
+        p.push(DVec3::new(0.0, 0.8, 0.0));
+        p.push(DVec3::new(0.0, 1.2, 0.0));
+        let mut t = Vec::new();
+        for j in 0..rings - 1 {
+            for i in 0..na {
+                let (a, b) = (j * na + i, j * na + (i + 1) % na);
+                let (c, d) = (a + na, b + na);
+                t.push([a, c, b]);
+                t.push([b, c, d]);
+            }
+        }
+        for i in 0..na {
+            let k = (i + 1) % na;
+            t.push([bottom, i, k]);
+            t.push([top, (rings - 1) * na + k, (rings - 1) * na + i]);
+        }
+        // outward: positive enclosed volume
+        let vol: f64 = t
+            .iter()
+            .map(|f| {
+                let [a, b, c] = f.map(|i| p[i as usize]);
+                a.dot(b.cross(c)) / 6.0
+            })
+            .sum();
+        assert!(vol > 0.0, "{vol}");
+        (p, t)
+    }
+
+    #[test]
+    fn ray_crossings_count_a_closed_body_twice() {
+        let (skin, tris) = elliptic_body();
+        let c = DVec3::new(-0.5, 1.0, 0.0);
+        let ts = ray_crossings(c, DVec3::X, &skin, &tris);
+        assert_eq!(ts.len(), 2, "{ts:?}");
+        assert!(
+            (ts[0] - 0.38).abs() < 1e-9 && (ts[1] - 0.62).abs() < 1e-9,
+            "{ts:?}"
+        );
+        // from inside: one crossing; missing the body: none
+        let inside = ray_crossings(DVec3::new(0.0, 1.0, 0.0), DVec3::Z, &skin, &tris);
+        assert_eq!(inside.len(), 1);
+        assert!((inside[0] - 0.08).abs() < 1e-3, "{inside:?}");
+        assert!(ray_crossings(DVec3::new(0.0, 2.0, 0.0), DVec3::X, &skin, &tris).is_empty());
+    }
+
+    /// A band generated inside the body (radius 6 cm in a 12 × 8 cm ellipse) is moved out
+    /// along its rays to `clearance` off the skin, stays closed, and reports its start
+    /// stretch; a mesh garment (no ring centres) is refused.
+    #[test]
+    fn start_on_body_moves_a_band_out_along_its_rays() {
+        let (skin, tris) = elliptic_body();
+        let pl = Placement {
+            centre: DVec3::new(0.0, 1.0, 0.0),
+            axis: DVec3::Y,
+        };
+        let mut g = garments::band(0.45, 0.04, 0.01, 0.06, pl).expect("band");
+        let centres = g.centres.clone();
+        let fit = start_on_body(&mut g, &skin, &tris, 0.003, 1.0).expect("start");
+        assert_eq!(fit.pushed_along_rays, g.positions.len());
+        let band = PrismBand::new(0.02, 0.05).expect("band");
+        let dph = Dph::build(&skin, &tris, band).expect("dph");
+        for (i, (p, c)) in g.positions.iter().zip(&centres).enumerate() {
+            let h = dph.query(*p).expect("near the skin");
+            assert!(h.signed_distance > 0.003 - 1e-6, "vertex {i}: {h:?}");
+            assert!(h.signed_distance < 0.006, "vertex {i}: {h:?}");
+            // still on its ray from the ring centre (y unchanged, direction kept)
+            assert!((p.y - c.y).abs() < 1e-3, "vertex {i}");
+        }
+        assert!(g.max_seam_gap(&g.positions) < 1e-12);
+        // The ellipse's perimeter (0.634 m) over the band's 0.45 m: about 1.4.
+        let s = fit.start_stretch_max.expect("stretch");
+        assert!((1.3..1.8).contains(&s), "{s}");
+        // no ring centres
+        let mut mesh = Garment::from_mesh(
+            "patch",
+            snug_numerics::mesh::TriMesh {
+                positions: vec![DVec3::ZERO, DVec3::X, DVec3::Y],
+                triangles: vec![[0, 1, 2]],
+            },
+        );
+        let e = start_on_body(&mut mesh, &skin, &tris, 0.003, 1.0).expect_err("no centres");
+        assert!(e.to_string().contains("start_on_body"), "{e}");
+        // far from the body: the push limit names the vertex
+        let far = Placement {
+            centre: DVec3::new(0.0, 1.0, 0.0),
+            axis: DVec3::Y,
+        };
+        let mut tiny = garments::band(0.05, 0.02, 0.01, 0.005, far).expect("band");
+        let e = start_on_body(&mut tiny, &skin, &tris, 0.003, 1.0).expect_err("too far");
+        assert!(e.to_string().contains("garment vertex"), "{e}");
     }
 
     #[test]

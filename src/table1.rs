@@ -10,12 +10,11 @@ use std::sync::atomic::AtomicBool;
 
 /// (scene file, paper row: tets, FPS, %F+I, %GC, %collision)
 const ROWS: &[(&str, &str)] = &[
-    // The bra and trousers scenes are in scenes/wip/ until they do their job
-    // (scenes/wip/README.md); they join this table then.
     (
         "scenes/bracelet.ron",
         "bracelet: 15360 tets, 10.9 FPS, 74 / 14 / 12 %",
     ),
+    ("scenes/bra.ron", "bra: 11148 tets, 4.8 FPS, 66 / 8 / 26 %"),
     (
         "scenes/skirt-m.ron",
         "skirt (some regions): 15951 tets, 4.1 FPS, 67 / 8 / 25 %",
@@ -29,6 +28,8 @@ const ROWS: &[(&str, &str)] = &[
         "skirt (all regions): 40722 tets, 2.2 FPS, 70 / 20 / 10 %",
     ),
     ("scenes/belt.ron", "-"),
+    // Paper Fig. 6 (trousers; no Table 1 row), on the MakeHuman female figure.
+    ("scenes/trousers.ron", "-"),
     // Virtual humans (MakeHuman female; paper Fig. 2, 5, 7 on a scanned body).
     (
         "scenes/human-bracelet.ron",

@@ -170,3 +170,64 @@ fn check_rejects_an_empty_clip_and_a_bad_shell_tightness() {
     assert!(!o.status.success() && err.contains("tightness"), "{err}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// `start_on_body` on a shape it does not apply to, with an absurd clearance, or on a garment
+/// placed away from the body is refused with the field named.
+#[test]
+fn check_rejects_a_bad_start_on_body() {
+    let d = tmp("start");
+    std::fs::create_dir_all(&d).expect("dir");
+    let f = d.join("s.ron");
+    let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
+    let tights = std::fs::read_to_string("scenes/human-tights.ron")
+        .expect("scene")
+        .replace("../assets", &assets.display().to_string())
+        .replace(
+            "fabric: Preset",
+            "start_on_body: Some(0.004),\n        fabric: Preset",
+        );
+    std::fs::write(&f, tights).expect("write");
+    let o = snug().arg("check").arg(&f).output().expect("run");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("start_on_body") && err.contains("Trousers"),
+        "{err}"
+    );
+    let bra = std::fs::read_to_string("scenes/bra.ron").expect("scene");
+    std::fs::write(
+        &f,
+        bra.replace("start_on_body: Some(0.004)", "start_on_body: Some(0.5)"),
+    )
+    .expect("write");
+    let o = snug().arg("check").arg(&f).output().expect("run");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("start_on_body") && err.contains("clearance"),
+        "{err}"
+    );
+    // A bra centred 8 cm off the torso's axis: a vertex would cross the torso to get out.
+    std::fs::write(
+        &f,
+        bra.replace("centre: (0.0, 0.13, 0.0)", "centre: (0.08, 0.13, 0.0)"),
+    )
+    .expect("write");
+    let o = snug().arg("check").arg(&f).output().expect("run");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("start_on_body") && err.contains("garment vertex"),
+        "{err}"
+    );
+    // ... and 40 cm off: nowhere near the body.
+    std::fs::write(
+        &f,
+        bra.replace("centre: (0.0, 0.13, 0.0)", "centre: (0.4, 0.13, 0.0)"),
+    )
+    .expect("write");
+    let o = snug().arg("check").arg(&f).output().expect("run");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("not on the body"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -260,3 +260,75 @@ fn human_tights_compress_the_buttocks() {
         assert!(files.iter().any(|f| f == want), "{want} missing: {files:?}");
     }
 }
+
+/// The paper's bra scene (Table 1, Fig. 5) on the procedural torso: the chest band with cups,
+/// started on the body and held by its strap points, stays on the chest (contacts at the end;
+/// on this straight tube without them it rode off the lower end), presses the breast bulges
+/// in (−z, toward the body) where the rigid run cannot move them, without penetration and
+/// keeping the tissue volume.
+#[test]
+fn bra_stays_on_and_presses_the_breasts() {
+    let r = report("scenes/bra.ron", None, &[]);
+    let f = |a: &str, b: &str| r[a][b].as_f64().expect("number");
+    let tets = r["tets"].as_u64().expect("tets");
+    assert!((11_000..=13_000).contains(&tets), "paper 11,148: {tets}");
+    let fit = &r["garment"]["shell_fit"];
+    assert!(
+        fit["pushed_along_rays"].as_u64().expect("rays") > 100,
+        "{fit}"
+    );
+    let contacts = r["contact"]["contacts_last_step"].as_u64().expect("n");
+    assert!(contacts > 500, "{r}");
+    let t = f("contact", "cloth_thickness_m");
+    assert!(f("contact", "max_penetration_any_step_m") <= 0.1 * t, "{r}");
+    assert!(f("volume", "total_change_rel").abs() < 0.01, "{r}");
+    // sewn: the cups stay on the band (1.2 mm when written)
+    assert!(f("garment", "max_seam_gap_m") < 0.004, "{r}");
+    // −0.069 mm (inward) and +0.051 mm (up) when written
+    let probe = &r["skin"]["probe_mean_displacement_m"];
+    let inward = probe[2].as_f64().expect("probe");
+    assert!(inward < -2e-5, "bulges pressed in by {inward} m: {r}");
+    assert!(probe[1].as_f64().expect("probe") > 0.0, "and lifted: {r}");
+    let rigid = &r["rigid_baseline"]["probe_mean_displacement_m"];
+    for k in 0..3 {
+        assert_eq!(rigid[k].as_f64(), Some(0.0), "{r}");
+    }
+    let p95 = f("contact", "p95_pressure_kpa");
+    assert!(p95 > 0.1 && p95 < 20.0, "{r}");
+}
+
+/// The paper's trousers scene (Fig. 6) on the MakeHuman female figure: the procedural
+/// Trousers pattern, started on the body from the inside out, stays sewn, holds the hips and
+/// thighs, squeezes the buttocks (the rigid run's garment does not sink), without
+/// penetration and keeping the tissue volume within 1 %.
+#[test]
+fn trousers_squeeze_the_hips_and_buttocks() {
+    let r = report("scenes/trousers.ron", None, &[]);
+    let f = |a: &str, b: &str| r[a][b].as_f64().expect("number");
+    let tets = r["tets"].as_u64().expect("tets");
+    assert!(
+        (11_000..=41_000).contains(&tets),
+        "paper range 11k-41k: {tets}"
+    );
+    let fit = &r["garment"]["shell_fit"];
+    assert!(
+        fit["pushed_along_rays"].as_u64().expect("rays") > 500,
+        "{fit}"
+    );
+    assert!(fit["max_push_m"].as_f64().expect("push") < 0.1, "{fit}");
+    for key in ["contact", "rigid_baseline"] {
+        let n = r[key]["contacts_last_step"].as_u64().expect("contacts");
+        assert!(n > 1000, "{key}: {r}");
+    }
+    let t = f("contact", "cloth_thickness_m");
+    assert!(f("contact", "max_penetration_any_step_m") <= 0.1 * t, "{r}");
+    // −0.89 % when written: the 8-12 % tight jersey squeezes 3.5 mm deep
+    assert!(f("volume", "total_change_rel").abs() < 0.01, "{r}");
+    // sewn (2.2 mm when written, under 14 % mean strain)
+    assert!(f("garment", "max_seam_gap_m") < 0.004, "{r}");
+    assert!(f("rigid_baseline", "max_sink_m") < 1e-5, "{r}");
+    assert!(f("skin", "max_indentation_m") > 1e-3, "{r}");
+    assert!(f("garment", "max_sink_m") > 10.0 * f("rigid_baseline", "max_sink_m"));
+    assert!(f("garment", "mean_strain") > 0.05, "{r}");
+    assert!(f("contact", "p95_pressure_kpa") > 0.5, "{r}");
+}
