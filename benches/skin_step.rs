@@ -1,7 +1,8 @@
 //! One skin step (forces + implicit solve + geometric constraint) at dt = 1/60 on the paper's
 //! bracelet arm (15,360 tets) and on a 40,722-tet torso-sized tube, squeezed by a band of
 //! inward forces (0.5 N per skin vertex) as a bracelet would. Each case is also run with the
-//! sparse-Cholesky solver for comparison (`*_cholesky`).
+//! serial block-SSOR preconditioner (`*_ssor_serial`; the default is its bisected, two-thread
+//! form) and with the sparse-Cholesky solver (`*_cholesky`) for comparison.
 //!
 //! `cargo bench --bench skin_step -- --warm-up-time 1 --measurement-time 3`
 
@@ -10,6 +11,7 @@ use glam::DVec3;
 use skin_sim::layers::TubeParams;
 use skin_sim::{SkinBody, TetLayerBuilder, TissueMaterial};
 use snug_numerics::implicit::LinearSolver;
+use snug_numerics::solve::Preconditioner;
 use std::hint::black_box;
 
 fn body(params: TubeParams) -> SkinBody {
@@ -44,13 +46,16 @@ fn bench(c: &mut Criterion) {
         ),
     ];
     for (name, params, y) in cases {
-        for solver in [None, Some(LinearSolver::Cholesky)] {
+        for tag in ["", "_ssor_serial", "_cholesky"] {
             let mut b = body(params.clone());
-            if let Some(s) = solver {
-                b.set_linear_solver(s);
+            match tag {
+                "_cholesky" => b.set_linear_solver(LinearSolver::Cholesky),
+                "_ssor_serial" => {
+                    b.set_preconditioner(Preconditioner::BlockSsor(skin_sim::SSOR_OMEGA));
+                }
+                _ => {}
             }
             let ids = b.skin_vertex_ids();
-            let tag = if solver.is_some() { "_cholesky" } else { "" };
             let label = format!("skin_step/{name}_{}{tag}", b.mesh.tets.len());
             let (mut fi, mut gc, mut it, mut n) = (0.0, 0.0, 0usize, 0usize);
             c.bench_function(&label, |bench| {

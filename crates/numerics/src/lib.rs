@@ -17,3 +17,4 @@ pub use glam::{DMat3, DVec3};
 pub mod implicit;
 pub mod solve;
 pub mod sparse;
+mod ssor_bisected;

@@ -82,7 +82,7 @@ impl Default for CgSettings {
 
 impl CgSettings {
     /// The stopping threshold on `δ` for a system whose initial `δ` is `delta0`.
-    fn threshold(&self, a: &BlockMatrix, constrained: &[bool], delta0: f64) -> f64 {
+    pub(crate) fn threshold(&self, a: &BlockMatrix, constrained: &[bool], delta0: f64) -> f64 {
         let rel = self.tolerance * self.tolerance * delta0;
         if self.absolute_tolerance <= 0.0 {
             return rel;
@@ -111,6 +111,7 @@ pub struct CgWorkspace {
     free: FreeSlots,
     t: Vec<DVec3>,
     z: Vec<DVec3>,
+    bisected: crate::ssor_bisected::BisectedWorkspace,
 }
 
 /// For each free row, its slots whose column is free too (the search direction is zero on
@@ -217,7 +218,7 @@ fn for_rows(y: &mut [DVec3], f: impl Fn(usize, &mut DVec3) + Sync) {
 }
 
 /// Inverse of a 3×3 block, or of its first diagonal entry if it is singular.
-fn block_inverse(d: DMat3) -> DMat3 {
+pub(crate) fn block_inverse(d: DMat3) -> DMat3 {
     let det = d.determinant();
     if det.abs() > 1e-300 && det.is_finite() {
         d.inverse()
@@ -258,6 +259,12 @@ pub enum Preconditioner {
     /// a serial forward and backward sweep. Needs a symmetric matrix. An `ω` outside `(0, 2)`
     /// is taken as `1`.
     BlockSsor(f64),
+    /// Block SSOR with relaxation `ω` on each half of a breadth-first bisection of the free
+    /// rows (a small interface: one cross-section of a limb), the coupling between the halves
+    /// kept in the operator: the two halves' sweeps run on two threads, at a few more
+    /// iterations than [`Preconditioner::BlockSsor`] (`src/ssor_bisected.rs`). Needs a
+    /// symmetric matrix; bit-identical whatever the thread count.
+    BlockSsorBisected(f64),
 }
 
 /// `(D + L)·y = r` over the free rows (zero on constrained rows); `L` the strictly lower free
@@ -464,20 +471,36 @@ pub fn solve_pcg_with(
     preconditioner: Preconditioner,
     ws: &mut CgWorkspace,
 ) -> Result<SolveInfo, SolveError> {
-    if let Preconditioner::BlockSsor(omega) = preconditioner {
-        let omega = if omega > 0.0 && omega < 2.0 {
-            omega
-        } else {
-            1.0
-        };
-        return solve_pcg_ssor(a, b, constrained, dv, settings, omega, ws);
-    }
     let n = a.pattern.n();
     if constrained.len() != n {
         return Err(SolveError::MaskLength {
             expected: n,
             got: constrained.len(),
         });
+    }
+    let relax = |omega: f64| {
+        if omega > 0.0 && omega < 2.0 {
+            omega
+        } else {
+            1.0
+        }
+    };
+    match preconditioner {
+        Preconditioner::BlockSsor(omega) => {
+            return solve_pcg_ssor(a, b, constrained, dv, settings, relax(omega), ws);
+        }
+        Preconditioner::BlockSsorBisected(omega) => {
+            return crate::ssor_bisected::solve(
+                a,
+                b,
+                constrained,
+                dv,
+                settings,
+                relax(omega),
+                &mut ws.bisected,
+            );
+        }
+        Preconditioner::BlockJacobi => {}
     }
     for v in [&mut ws.r, &mut ws.c, &mut ws.q, &mut ws.s] {
         v.resize(n, DVec3::ZERO);
@@ -821,6 +844,50 @@ mod tests {
 
     /// A random SPD block matrix coupling `i` to `i + 1` and `i + stride` (a strip of width
     /// `stride`; large enough `n` exercises the parallel vector kernels).
+    /// The bisected SSOR gives bit-identical results on one and two rayon threads (the
+    /// system is large enough for its halves to run in parallel), a few more iterations than
+    /// plain SSOR at most.
+    #[test]
+    fn bisected_ssor_is_thread_count_independent() {
+        let n = 3000;
+        let a = spd_with(n, 40);
+        let b: Vec<DVec3> = (0..n)
+            .map(|i| DVec3::new((i % 13) as f64, 1.0, -0.5))
+            .collect();
+        let c: Vec<bool> = (0..n).map(|i| i % 11 == 0).collect();
+        let settings = CgSettings {
+            tolerance: 1e-8,
+            max_iterations: 1000,
+            absolute_tolerance: 0.0,
+        };
+        let run = |threads: usize, pre: Preconditioner| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            pool.install(|| {
+                let mut x = vec![DVec3::ZERO; n];
+                let mut ws = CgWorkspace::default();
+                let info =
+                    solve_pcg_with(&a, &b, &c, &mut x, &settings, pre, &mut ws).expect("pcg");
+                (x, info.iterations)
+            })
+        };
+        let (x1, it1) = run(1, Preconditioner::BlockSsorBisected(1.0));
+        let (x2, it2) = run(2, Preconditioner::BlockSsorBisected(1.0));
+        assert_eq!(it1, it2);
+        assert!(
+            x1.iter()
+                .zip(&x2)
+                .all(|(p, q)| p.to_array() == q.to_array())
+        );
+        let (_, plain) = run(2, Preconditioner::BlockSsor(1.0));
+        assert!(
+            it1 <= plain + plain / 2 + 2,
+            "bisected {it1} vs plain {plain}"
+        );
+    }
+
     fn spd_with(n: usize, stride: usize) -> BlockMatrix {
         let edges: Vec<(u32, u32)> = (0..n)
             .flat_map(|i| [(i, i + 1), (i, i + stride)])
@@ -889,6 +956,8 @@ mod tests {
             Preconditioner::BlockJacobi,
             Preconditioner::BlockSsor(1.0),
             Preconditioner::BlockSsor(1.4),
+            Preconditioner::BlockSsorBisected(1.0),
+            Preconditioner::BlockSsorBisected(1.4),
         ] {
             // from zero and from a warm start
             for warm in [0.0, 0.1] {

@@ -276,7 +276,7 @@ impl SkinBody {
             }),
             system: {
                 let mut s = ImplicitSystem::new(pattern);
-                s.set_preconditioner(Preconditioner::BlockSsor(SSOR_OMEGA));
+                s.set_preconditioner(Preconditioner::BlockSsorBisected(SSOR_OMEGA));
                 s
             },
             dofs,
@@ -308,9 +308,10 @@ impl SkinBody {
         self.solver = solver;
     }
 
-    /// Chooses the preconditioner of the PCG solver (default block SSOR, `ω` =
-    /// [`SSOR_OMEGA`]: about a quarter of block Jacobi's iterations on the tissue systems,
-    /// docs/benchmarks.md).
+    /// Chooses the preconditioner of the PCG solver (default block SSOR on the two halves of
+    /// a bisection, swept on two threads, `ω` = [`SSOR_OMEGA`]: about a quarter of block
+    /// Jacobi's iterations on the tissue systems; the serial `BlockSsor` takes fewer
+    /// iterations but is slower on two cores: docs/benchmarks.md).
     pub fn set_preconditioner(&mut self, preconditioner: Preconditioner) {
         self.system.set_preconditioner(preconditioner);
     }

@@ -1,0 +1,464 @@
+//! Block SSOR-PCG on the two halves of a breadth-first bisection of the matrix graph, the two
+//! halves' sweeps running in parallel ([`crate::solve::Preconditioner::BlockSsorBisected`]).
+//!
+//! Plain block SSOR ([`crate::solve::Preconditioner::BlockSsor`]) is a chain of serial sweeps.
+//! Here the free rows are split into two halves with a small interface (the two ends of a
+//! breadth-first ordering from a pseudo-peripheral row, balanced by stored blocks: for a limb
+//! or a torso tube the interface is one cross-section). The preconditioner is block SSOR on
+//! each half, `P = (D̃ + L')·D̃⁻¹·(D̃ + U')`, `L'` the strictly lower blocks inside a half and
+//! `U' = L'ᵀ`; the blocks coupling the halves, `C = A − D − L' − U'`, stay in the operator.
+//! Eisenstat's trick then gives `Â·p = t + (D̃ + L')⁻¹·(p − (2 − ω)·D̃·t + C·t)`,
+//! `t = (D̃ + U')⁻¹·p`: per iteration one backward sweep per half, then one forward sweep per
+//! half that also applies the (few) coupling blocks to `t`, each pair running on two threads.
+//! Each half is swept in a fixed order and the two halves' sums are added in a fixed order,
+//! so the result is bit-identical whatever the rayon thread count.
+
+use crate::solve::{CgSettings, SolveError, SolveInfo, block_inverse};
+use crate::sparse::{BlockMatrix, BlockPattern};
+use glam::{DMat3, DVec3};
+use std::collections::VecDeque;
+use std::sync::Arc;
+
+/// Below this many free rows the two halves run one after the other on the calling thread
+/// (same result).
+const PAR_MIN_ROWS: usize = 1024;
+
+/// The bisection and each free row's blocks, rebuilt when the pattern or the constraint mask
+/// changes.
+#[derive(Clone, Debug, Default)]
+struct Bisection {
+    pattern: Option<Arc<BlockPattern>>,
+    constrained: Vec<bool>,
+    /// Original row of each permuted free row: half 0 is `0..split`, half 1 `split..`, each
+    /// in ascending original order (the natural ordering's sweeps inside a half).
+    row: Vec<u32>,
+    split: usize,
+    /// Per permuted row: starts of its in-half lower, in-half upper and coupling blocks and
+    /// the end, into `slot` / `col`.
+    seg: Vec<[u32; 4]>,
+    /// Block index into `BlockMatrix::blocks`.
+    slot: Vec<u32>,
+    /// Permuted column.
+    col: Vec<u32>,
+}
+
+/// Free neighbours of free row `i`.
+fn neighbours<'a>(
+    p: &'a BlockPattern,
+    constrained: &'a [bool],
+    i: usize,
+) -> impl Iterator<Item = usize> + 'a {
+    let (a, b) = p.row_range(i);
+    (a..b)
+        .map(move |k| p.col(k) as usize)
+        .filter(move |&j| j != i && !constrained[j])
+}
+
+/// Breadth-first order of the free rows from `start` (then from each unvisited free row in
+/// ascending order, for other components).
+fn bfs_order(p: &BlockPattern, constrained: &[bool], start: usize) -> Vec<usize> {
+    let n = p.n();
+    let mut seen = vec![false; n];
+    let mut order = Vec::with_capacity(n);
+    let mut queue = VecDeque::new();
+    let starts = std::iter::once(start).chain((0..n).filter(|&i| !constrained[i]));
+    for s in starts {
+        if seen[s] || constrained[s] {
+            continue;
+        }
+        seen[s] = true;
+        queue.push_back(s);
+        while let Some(i) = queue.pop_front() {
+            order.push(i);
+            for j in neighbours(p, constrained, i) {
+                if !seen[j] {
+                    seen[j] = true;
+                    queue.push_back(j);
+                }
+            }
+        }
+    }
+    order
+}
+
+impl Bisection {
+    fn update(&mut self, p: &Arc<BlockPattern>, constrained: &[bool]) {
+        let same = self.pattern.as_ref().is_some_and(|q| Arc::ptr_eq(q, p))
+            && self.constrained == constrained;
+        if same {
+            return;
+        }
+        self.pattern = Some(p.clone());
+        self.constrained.clear();
+        self.constrained.extend_from_slice(constrained);
+        self.row.clear();
+        self.seg.clear();
+        self.slot.clear();
+        self.col.clear();
+        self.split = 0;
+        let n = p.n();
+        let Some(first) = (0..n).find(|&i| !constrained[i]) else {
+            return;
+        };
+        // Pseudo-peripheral start: the last row reached from the first free row (George–Liu).
+        let probe = bfs_order(p, constrained, first);
+        let start = probe.last().copied().unwrap_or(first);
+        let order = bfs_order(p, constrained, start);
+        let weight = |i: usize| neighbours(p, constrained, i).count() + 1;
+        let total: usize = order.iter().map(|&i| weight(i)).sum();
+        let mut half = vec![1u8; n];
+        let mut acc = 0;
+        for &i in &order {
+            if 2 * acc >= total {
+                break;
+            }
+            half[i] = 0;
+            acc += weight(i);
+        }
+        for h in 0..2u8 {
+            self.row.extend(
+                (0..n)
+                    .filter(|&i| !constrained[i] && half[i] == h)
+                    .map(|i| i as u32),
+            );
+            if h == 0 {
+                self.split = self.row.len();
+            }
+        }
+        let mut perm = vec![u32::MAX; n];
+        for (pi, &i) in self.row.iter().enumerate() {
+            perm[i as usize] = pi as u32;
+        }
+        for (pi, &i) in self.row.iter().enumerate() {
+            let i = i as usize;
+            let (a, b) = p.row_range(i);
+            let mut seg = [self.slot.len() as u32; 4];
+            // 0: lower in the half, 1: upper in the half, 2: the other half
+            for part in 0..3 {
+                seg[part] = self.slot.len() as u32;
+                for k in a..b {
+                    let j = p.col(k) as usize;
+                    if j == i || constrained[j] {
+                        continue;
+                    }
+                    let pj = perm[j] as usize;
+                    let same_half = (pj < self.split) == (pi < self.split);
+                    let kind = if !same_half {
+                        2
+                    } else if pj < pi {
+                        0
+                    } else {
+                        1
+                    };
+                    if kind == part {
+                        self.slot.push(k as u32);
+                        self.col.push(pj as u32);
+                    }
+                }
+            }
+            seg[3] = self.slot.len() as u32;
+            self.seg.push(seg);
+        }
+    }
+}
+
+/// Scratch of the bisected solve (permuted free-row vectors), kept across steps.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct BisectedWorkspace {
+    bis: Bisection,
+    /// `A·dv` in the original row order.
+    product: Vec<DVec3>,
+    rhs: Vec<DVec3>,
+    r: Vec<DVec3>,
+    c: Vec<DVec3>,
+    t: Vec<DVec3>,
+    u: Vec<DVec3>,
+    x: Vec<DVec3>,
+    z: Vec<DVec3>,
+    /// `D̃⁻¹ = ω·D⁻¹` and `D̃ = D/ω` per permuted row.
+    pinv: Vec<DMat3>,
+    dg: Vec<DMat3>,
+}
+
+/// The read-only data of one half's sweeps.
+#[derive(Clone, Copy)]
+struct Half<'a> {
+    /// First permuted row of the half.
+    off: usize,
+    seg: &'a [[u32; 4]],
+    slot: &'a [u32],
+    col: &'a [u32],
+    blocks: &'a [DMat3],
+    pinv: &'a [DMat3],
+}
+
+impl Half<'_> {
+    /// `(D̃ + L')·y = rhs` on this half (`rhs`, `y` the half's rows).
+    fn lower(&self, rhs: &[DVec3], y: &mut [DVec3]) {
+        for o in 0..y.len() {
+            let s = self.seg[self.off + o];
+            let mut acc = rhs[o];
+            for q in s[0] as usize..s[1] as usize {
+                acc -= self.blocks[self.slot[q] as usize] * y[self.col[q] as usize - self.off];
+            }
+            y[o] = self.pinv[self.off + o] * acc;
+        }
+    }
+
+    /// `(D̃ + U')·t = c` on this half, first setting `c ← z + β·c` when `beta` is given (the
+    /// previous iteration's direction update, fused).
+    fn upper(&self, c: &mut [DVec3], z: &[DVec3], beta: Option<f64>, t: &mut [DVec3]) {
+        for o in (0..t.len()).rev() {
+            if let Some(beta) = beta {
+                c[o] = z[o] + beta * c[o];
+            }
+            let s = self.seg[self.off + o];
+            let mut acc = c[o];
+            for q in s[1] as usize..s[2] as usize {
+                acc -= self.blocks[self.slot[q] as usize] * t[self.col[q] as usize - self.off];
+            }
+            t[o] = self.pinv[self.off + o] * acc;
+        }
+    }
+}
+
+/// Runs `f(0)` and `f(1)` (the two halves), in parallel when the system is large.
+fn both<A: Send, B: Send>(
+    large: bool,
+    f0: impl FnOnce() -> A + Send,
+    f1: impl FnOnce() -> B + Send,
+) -> (A, B) {
+    if large {
+        rayon::join(f0, f1)
+    } else {
+        (f0(), f1())
+    }
+}
+
+/// Block SSOR-PCG with the bisected preconditioner (module docs); the same filtering,
+/// stopping test and result as [`crate::solve::solve_pcg_with`] up to the preconditioner.
+pub(crate) fn solve(
+    a: &BlockMatrix,
+    b: &[DVec3],
+    constrained: &[bool],
+    dv: &mut [DVec3],
+    settings: &CgSettings,
+    omega: f64,
+    ws: &mut BisectedWorkspace,
+) -> Result<SolveInfo, SolveError> {
+    // One entry into the rayon pool for the whole solve, so the per-iteration joins are cheap.
+    rayon::scope(|_| solve_in_pool(a, b, constrained, dv, settings, omega, ws))
+}
+
+fn solve_in_pool(
+    a: &BlockMatrix,
+    b: &[DVec3],
+    constrained: &[bool],
+    dv: &mut [DVec3],
+    settings: &CgSettings,
+    omega: f64,
+    ws: &mut BisectedWorkspace,
+) -> Result<SolveInfo, SolveError> {
+    let p = &*a.pattern;
+    ws.bis.update(&a.pattern, constrained);
+    let nf = ws.bis.row.len();
+    let split = ws.bis.split;
+    for v in [
+        &mut ws.rhs,
+        &mut ws.r,
+        &mut ws.c,
+        &mut ws.t,
+        &mut ws.u,
+        &mut ws.x,
+        &mut ws.z,
+    ] {
+        v.clear();
+        v.resize(nf, DVec3::ZERO);
+    }
+    ws.product.resize(p.n(), DVec3::ZERO);
+    ws.pinv.clear();
+    ws.dg.clear();
+    for &i in &ws.bis.row {
+        let d = a.blocks[p.diag_slot(i as usize)];
+        ws.pinv.push(omega * block_inverse(d));
+        ws.dg.push(d * (1.0 / omega));
+    }
+    let large = nf >= PAR_MIN_ROWS;
+    let w2 = 2.0 - omega;
+    let (bis, dg) = (&ws.bis, &ws.dg);
+    let halves = [0, split].map(|off| Half {
+        off,
+        seg: &bis.seg,
+        slot: &bis.slot,
+        col: &bis.col,
+        blocks: &a.blocks,
+        pinv: &ws.pinv,
+    });
+    let lower_both = |rhs: &[DVec3], y: &mut [DVec3]| {
+        let (r0, r1) = rhs.split_at(split);
+        let (y0, y1) = y.split_at_mut(split);
+        both(
+            large,
+            || halves[0].lower(r0, y0),
+            || halves[1].lower(r1, y1),
+        );
+    };
+    let energy = |y: &[DVec3]| -> f64 { (0..nf).map(|q| y[q].dot(dg[q] * y[q])).sum() };
+    // δ0 = (Sb)ᵀ P⁻¹ (Sb) = b̂ᵀ D̃ b̂, b̂ = (D̃ + L')⁻¹ Sb
+    for (q, &i) in bis.row.iter().enumerate() {
+        ws.rhs[q] = b[i as usize];
+    }
+    lower_both(&ws.rhs, &mut ws.r);
+    let delta0 = energy(&ws.r);
+    if !delta0.is_finite() {
+        return Err(SolveError::NonFinite);
+    }
+    if delta0 == 0.0 {
+        return Ok(SolveInfo::default());
+    }
+    // r̂ = (D̃ + L')⁻¹ S(b − A·dv), ĉ = D̃ r̂, x̂ = 0
+    a.mul_vec(dv, &mut ws.product);
+    for (q, &i) in bis.row.iter().enumerate() {
+        ws.rhs[q] = b[i as usize] - ws.product[i as usize];
+    }
+    lower_both(&ws.rhs, &mut ws.r);
+    for q in 0..nf {
+        ws.c[q] = dg[q] * ws.r[q];
+    }
+    let mut delta: f64 = (0..nf).map(|q| ws.r[q].dot(ws.c[q])).sum();
+    let stop = settings.threshold(a, constrained, delta0);
+    let (r, c, t, u, x, z) = (
+        &mut ws.r, &mut ws.c, &mut ws.t, &mut ws.u, &mut ws.x, &mut ws.z,
+    );
+    let mut beta = None;
+    let mut it = 0;
+    while delta > stop && it < settings.max_iterations {
+        // t = (D̃ + U')⁻¹ ĉ (after ĉ ← z + β ĉ)
+        {
+            let (c0, c1) = c.split_at_mut(split);
+            let (z0, z1) = z.split_at(split);
+            let (t0, t1) = t.split_at_mut(split);
+            both(
+                large,
+                || halves[0].upper(c0, z0, beta, t0),
+                || halves[1].upper(c1, z1, beta, t1),
+            );
+        }
+        // u = (D̃ + L')⁻¹ (ĉ − (2 − ω) D̃ t + C t); q̂ = t + u; ĉᵀq̂
+        let cq = {
+            let (tt, cc) = (&*t, &*c);
+            let (u0, u1) = u.split_at_mut(split);
+            let sweep = |h: usize, us: &mut [DVec3]| -> f64 {
+                let hf = halves[h];
+                let mut cq = 0.0;
+                for o in 0..us.len() {
+                    let q = hf.off + o;
+                    let s = hf.seg[q];
+                    let mut acc = cc[q] - w2 * (dg[q] * tt[q]);
+                    for k in s[2] as usize..s[3] as usize {
+                        acc += hf.blocks[hf.slot[k] as usize] * tt[hf.col[k] as usize];
+                    }
+                    for k in s[0] as usize..s[1] as usize {
+                        acc -= hf.blocks[hf.slot[k] as usize] * us[hf.col[k] as usize - hf.off];
+                    }
+                    us[o] = hf.pinv[q] * acc;
+                    cq += cc[q].dot(tt[q] + us[o]);
+                }
+                cq
+            };
+            let (a0, a1) = both(large, || sweep(0, u0), || sweep(1, u1));
+            a0 + a1
+        };
+        if cq <= 0.0 || !cq.is_finite() {
+            if !cq.is_finite() {
+                return Err(SolveError::NonFinite);
+            }
+            break;
+        }
+        let alpha = delta / cq;
+        let old = delta;
+        delta = {
+            let (tt, uu, cc) = (&*t, &*u, &*c);
+            let (x0, x1) = x.split_at_mut(split);
+            let (r0, r1) = r.split_at_mut(split);
+            let (z0, z1) = z.split_at_mut(split);
+            let update = |off: usize, xs: &mut [DVec3], rs: &mut [DVec3], zs: &mut [DVec3]| {
+                let mut d = 0.0;
+                for o in 0..xs.len() {
+                    let q = off + o;
+                    xs[o] += alpha * cc[q];
+                    rs[o] -= alpha * (tt[q] + uu[q]);
+                    zs[o] = dg[q] * rs[o];
+                    d += rs[o].dot(zs[o]);
+                }
+                d
+            };
+            let (d0, d1) = both(
+                large,
+                || update(0, x0, r0, z0),
+                || update(split, x1, r1, z1),
+            );
+            d0 + d1
+        };
+        beta = Some(delta / old);
+        it += 1;
+    }
+    if !delta.is_finite() {
+        return Err(SolveError::NonFinite);
+    }
+    // e = (D̃ + U')⁻¹ x̂
+    {
+        let (x0, x1) = x.split_at_mut(split);
+        let (t0, t1) = t.split_at_mut(split);
+        let (z0, z1) = z.split_at(split);
+        both(
+            large,
+            || halves[0].upper(x0, z0, None, t0),
+            || halves[1].upper(x1, z1, None, t1),
+        );
+    }
+    for (q, &i) in bis.row.iter().enumerate() {
+        dv[i as usize] += t[q];
+    }
+    Ok(SolveInfo {
+        iterations: it,
+        relative_residual: (delta / delta0).max(0.0).sqrt(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A path graph 0–1–…–9: the bisection is the two ends, balanced, and every row's blocks
+    /// are split into lower / upper in its half and the one coupling block at the cut.
+    #[test]
+    fn bisection_of_a_path_has_one_coupling() {
+        let n = 10;
+        let pairs: Vec<(u32, u32)> = (0..n as u32 - 1).map(|i| (i, i + 1)).collect();
+        let p = Arc::new(BlockPattern::symmetric(n, pairs));
+        let mut b = Bisection::default();
+        b.update(&p, &[false; 10]);
+        assert_eq!(b.row.len(), 10);
+        assert_eq!(b.split, 5);
+        let couplings: usize = b.seg.iter().map(|s| (s[3] - s[2]) as usize).sum();
+        assert_eq!(
+            couplings, 2,
+            "one edge across the cut, seen from both sides"
+        );
+        for (pi, s) in b.seg.iter().enumerate() {
+            for q in s[0] as usize..s[1] as usize {
+                assert!((b.col[q] as usize) < pi);
+            }
+            for q in s[1] as usize..s[2] as usize {
+                assert!((b.col[q] as usize) > pi);
+            }
+        }
+        // a constrained row is left out
+        let mut mask = [false; 10];
+        mask[3] = true;
+        b.update(&p, &mask);
+        assert_eq!(b.row.len(), 9);
+        assert!(!b.row.contains(&3));
+    }
+}
