@@ -39,7 +39,7 @@ pub(super) fn check_surface(positions: &[DVec3], triangles: &[[u32; 3]]) -> Resu
 /// Below this many positions plus triangles the input check runs serially.
 const PAR_CHECK_MIN: usize = 16_384;
 
-fn check_triangle(positions: &[DVec3], t: usize, tri: [u32; 3]) -> Result<(), DphError> {
+pub(super) fn check_triangle(positions: &[DVec3], t: usize, tri: [u32; 3]) -> Result<(), DphError> {
     for v in tri {
         if v as usize >= positions.len() {
             return Err(DphError::IndexOutOfRange {
@@ -213,9 +213,36 @@ impl Dph {
             fan_start,
             fan,
             tol: 1e-10 * scale,
+            tri_leaf: Vec::new(),
+            leaf_node: Vec::new(),
+            node_parent: Vec::new(),
+            marks: super::refit::RefitMarks::default(),
         };
-        dph.update_geometry();
+        dph.link_parents();
+        dph.update_geometry(true);
         Ok(dph)
+    }
+
+    /// Fills `tri_leaf`, `leaf_node` and `node_parent` (for refitting only what moved).
+    fn link_parents(&mut self) {
+        self.tri_leaf = vec![NONE; self.triangles.len()];
+        for (li, leaf) in self.leaves.iter().enumerate() {
+            self.tri_leaf[leaf.triangle as usize] = li as u32;
+        }
+        self.leaf_node = vec![NONE; self.leaves.len()];
+        self.node_parent = vec![NONE; self.nodes.len()];
+        for (i, node) in self.nodes.iter().enumerate() {
+            for &c in &node.child {
+                if c == NONE {
+                    continue;
+                }
+                if c & LEAF != 0 {
+                    self.leaf_node[(c & !LEAF) as usize] = i as u32;
+                } else {
+                    self.node_parent[c as usize] = i as u32;
+                }
+            }
+        }
     }
 }
 

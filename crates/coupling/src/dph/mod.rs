@@ -605,6 +605,14 @@ pub struct Dph {
     fan: Vec<u32>,
     /// Slack of the containment tests (relative to the surface size).
     tol: f64,
+    /// Triangle → its leaf record.
+    tri_leaf: Vec<u32>,
+    /// Leaf record → the node holding it.
+    leaf_node: Vec<u32>,
+    /// Inner node → its parent ([`NONE`] at the root).
+    node_parent: Vec<u32>,
+    /// What the last refit recomputed (scratch).
+    marks: refit::RefitMarks,
 }
 
 impl Dph {

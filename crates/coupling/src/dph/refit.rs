@@ -1,9 +1,13 @@
-//! O(n) refit after a deformation with fixed topology: normals, half-angle planes,
-//! pseudo-normals, leaf boxes, then inner boxes bottom up. Allocates nothing.
+//! Refit after a deformation with fixed topology: normals, half-angle planes, leaf boxes,
+//! then inner boxes bottom up. Only what depends on a vertex that moved is recomputed (a
+//! garment on a limb moves a few thousand of a body's vertices): the faces around the moved
+//! vertices, their edges, the leaves on those edges and the nodes above them. The result is
+//! bit-identical to recomputing everything. Allocates nothing once its scratch has grown.
 
-use super::build::check_surface;
+use super::build::{check_surface, check_triangle};
 use super::{
-    Aabb, Dph, DphError, FLIP, LEAF, Leaf, MAX_TILT_DEGREES, NONE, Plane, PrismBand, WIDTH,
+    Aabb, Dph, DphError, Edge, FLIP, LEAF, Leaf, MAX_TILT_DEGREES, NONE, Node, Packet, Plane,
+    PrismBand, WIDTH,
 };
 use glam::DVec3;
 use rayon::prelude::*;
@@ -22,14 +26,175 @@ impl Dph {
                 got: positions.len(),
             });
         }
-        check_surface(positions, &self.triangles)?;
-        self.positions.copy_from_slice(positions);
-        self.update_geometry();
+        // The faces around the vertices that moved (bit for bit).
+        let m = &mut self.marks;
+        m.begin(
+            self.triangles.len(),
+            self.edges.len(),
+            self.leaves.len(),
+            self.nodes.len(),
+        );
+        m.vertices.clear();
+        let same = |p: DVec3, q: DVec3| {
+            p.x.to_bits() == q.x.to_bits()
+                && p.y.to_bits() == q.y.to_bits()
+                && p.z.to_bits() == q.z.to_bits()
+        };
+        for (v, (p, q)) in positions.iter().zip(&self.positions).enumerate() {
+            if !same(*p, *q) {
+                m.vertices.push(v as u32);
+                let (a, b) = (self.fan_start[v] as usize, self.fan_start[v + 1] as usize);
+                for &f in &self.fan[a..b] {
+                    if m.face[f as usize] != m.generation {
+                        m.face[f as usize] = m.generation;
+                        m.faces.push(f);
+                    }
+                }
+            }
+        }
+        if m.vertices.is_empty() {
+            return Ok(());
+        }
+        if 2 * m.faces.len() > self.triangles.len() {
+            check_surface(positions, &self.triangles)?;
+            self.positions.copy_from_slice(positions);
+            self.update_geometry(false);
+            return Ok(());
+        }
+        // Only moved vertices and their faces can have become non-finite or degenerate; the
+        // first offender by index, as the full check reports it.
+        if let Some(&v) = m
+            .vertices
+            .iter()
+            .find(|&&v| !positions[v as usize].is_finite())
+        {
+            return Err(DphError::NonFinitePosition { vertex: v as usize });
+        }
+        m.faces.sort_unstable();
+        for &f in &m.faces {
+            check_triangle(positions, f as usize, self.triangles[f as usize])?;
+        }
+        for &v in &m.vertices {
+            self.positions[v as usize] = positions[v as usize];
+        }
+        self.update_moved();
         Ok(())
     }
 
-    /// Recomputes everything derived from `self.positions` (which passed `check_surface`).
-    pub(super) fn update_geometry(&mut self) {
+    /// Recomputes what depends on the faces in `self.marks.faces` (their vertices moved):
+    /// their normals, their edges, the leaves on those edges, and the nodes above the leaves.
+    fn update_moved(&mut self) {
+        let Self {
+            band,
+            triangles,
+            edges,
+            tri_edges,
+            edge_dir,
+            edge_half,
+            positions,
+            nodes,
+            packets,
+            packet_origin,
+            leaves,
+            face_normals,
+            leaf_boxes,
+            tol,
+            tri_leaf,
+            leaf_node,
+            node_parent,
+            marks: m,
+            ..
+        } = self;
+        let g = m.generation;
+        for &f in &m.faces {
+            let [a, b, c] = triangles[f as usize].map(|v| positions[v as usize]);
+            face_normals[f as usize] = (b - a).cross(c - a).normalize_or_zero();
+        }
+        m.edges.clear();
+        for &f in &m.faces {
+            for r in tri_edges[f as usize] {
+                let e = (r & !FLIP) as usize;
+                if m.edge[e] != g {
+                    m.edge[e] = g;
+                    m.edges.push(e as u32);
+                    (edge_dir[e], edge_half[e]) = edge_geometry(&edges[e], positions, face_normals);
+                }
+            }
+        }
+        for &e in &m.edges {
+            for f in edges[e as usize].faces {
+                if f == NONE {
+                    continue;
+                }
+                let li = tri_leaf[f as usize] as usize;
+                if m.leaf[li] == g {
+                    continue;
+                }
+                m.leaf[li] = g;
+                let t = leaves[li].triangle as usize;
+                leaf_boxes[li] = compute_leaf(
+                    &mut leaves[li],
+                    triangles[t],
+                    tri_edges[t],
+                    [edge_dir, edge_half],
+                    positions,
+                    face_normals,
+                    *band,
+                    *tol,
+                );
+                let mut node = leaf_node[li];
+                while node != NONE && m.node[node as usize] != g {
+                    m.node[node as usize] = g;
+                    node = node_parent[node as usize];
+                }
+            }
+        }
+        for i in (0..nodes.len()).rev() {
+            if m.node[i] == g {
+                refit_node(nodes, packets, leaves, leaf_boxes, *packet_origin, i);
+            }
+        }
+        self.update_root();
+    }
+
+    /// The root box and the packet filter's limits, from the nodes.
+    fn update_root(&mut self) {
+        let (root, nodes, band) = (self.root, &self.nodes, self.band);
+        self.root_box = if root & LEAF != 0 {
+            self.leaf_boxes[(root & !LEAF) as usize]
+        } else {
+            let node = &nodes[root as usize];
+            (0..WIDTH).fold(Aabb::EMPTY, |b, k| {
+                if node.child[k] == NONE {
+                    b
+                } else {
+                    b.union(node.slot_box(k))
+                }
+            })
+        };
+        // Every queried point and every vertex lies in the root box, so |p − origin| ≤ r.
+        // The f32 evaluation of a unit-normal plane at such a point, with rounded
+        // coefficients and point, errs by at most about 16 · 2⁻²⁴ · r ≈ 1e-6 · r; the slack
+        // is four times that.
+        let origin = self.packet_origin;
+        let r = (self.root_box.max - origin)
+            .abs()
+            .max((self.root_box.min - origin).abs())
+            .length();
+        let slack = 4e-6 * r + self.tol;
+        self.packet_limits = [
+            super::round_up(band.d_out + slack),
+            super::round_up(band.d_in + slack),
+            super::round_up(slack),
+        ];
+    }
+
+    /// Recomputes everything derived from `self.positions` (which passed `check_surface`);
+    /// `recentre` (at build) also sets the packets' origin to the centre of the leaf boxes.
+    /// Later refits keep that origin, so that a refit of only what moved gives the same
+    /// state bit for bit (the origin only bounds the packets' `f32` rounding, and
+    /// `packet_limits` follow it).
+    pub(super) fn update_geometry(&mut self, recentre: bool) {
         let Self {
             band,
             triangles,
@@ -42,15 +207,19 @@ impl Dph {
             nodes,
             packets,
             packet_origin,
-            packet_limits,
-            root,
-            root_box,
+            packet_limits: _,
+            root: _,
+            root_box: _,
             leaves,
             face_normals,
             leaf_boxes,
             fan_start: _,
             fan: _,
             tol,
+            tri_leaf: _,
+            leaf_node: _,
+            node_parent: _,
+            marks: _,
         } = self;
 
         // 1. Unit face normals.
@@ -83,23 +252,7 @@ impl Dph {
             .zip(edge_dir.iter_mut())
             .zip(edge_half.iter_mut())
         {
-            let e = (positions[edge.b as usize] - positions[edge.a as usize]).normalize();
-            *dir = e;
-            *half = if edge.faces[1] != NONE {
-                // Half-angle plane: contains the edge and n + n'; it vanishes only for a
-                // fold back (n' = −n).
-                let w = e.cross(
-                    face_normals[edge.faces[0] as usize] + face_normals[edge.faces[1] as usize],
-                );
-                let len = w.length();
-                if len > 1e-9 {
-                    w * (1.0 / len)
-                } else {
-                    DVec3::ZERO
-                }
-            } else {
-                DVec3::ZERO
-            };
+            (*dir, *half) = edge_geometry(edge, positions, face_normals);
         }
 
         // 3. Leaf planes and boxes (independent per leaf).
@@ -130,65 +283,111 @@ impl Dph {
                 .for_each(leaf_pass);
         }
 
-        // 4. Packet origin: the centre of all leaf boxes.
-        let all = leaf_boxes.iter().fold(Aabb::EMPTY, |a, b| a.union(*b));
-        let origin = (all.min + all.max) * 0.5;
-        *packet_origin = origin;
+        // 4. Packet origin (at build): the centre of all leaf boxes.
+        if recentre {
+            let all = leaf_boxes.iter().fold(Aabb::EMPTY, |a, b| a.union(*b));
+            *packet_origin = (all.min + all.max) * 0.5;
+        }
 
         // 5. Inner nodes in reverse depth-first order: children before parents; the
         // packets of the leaf slots on the way.
         for i in (0..nodes.len()).rev() {
-            for k in 0..WIDTH {
-                let c = nodes[i].child[k];
-                if c == NONE {
-                    continue;
-                }
-                if c & LEAF != 0 {
-                    let li = (c & !LEAF) as usize;
-                    nodes[i].set_slot_box(k, leaf_boxes[li]);
-                    let leaf = &leaves[li];
-                    let packet = &mut packets[nodes[i].packet as usize];
-                    packet.set_plane(0, k, &leaf.face, origin);
-                    for (j, side) in leaf.sides.iter().enumerate() {
-                        packet.set_plane(j + 1, k, side, origin);
-                    }
-                } else {
-                    let [lo, hi] = nodes[c as usize].union_f32();
-                    let node = &mut nodes[i];
-                    for a in 0..3 {
-                        node.min[a][k] = lo[a];
-                        node.max[a][k] = hi[a];
-                    }
-                }
+            refit_node(nodes, packets, leaves, leaf_boxes, *packet_origin, i);
+        }
+        // 6. The root box and the limits of the packet filter.
+        self.update_root();
+    }
+}
+
+/// Unit direction `a → b` of an edge and the unit normal of its half-angle plane (zero at
+/// a boundary, non-manifold or folded-back edge).
+fn edge_geometry(edge: &Edge, positions: &[DVec3], face_normals: &[DVec3]) -> (DVec3, DVec3) {
+    let e = (positions[edge.b as usize] - positions[edge.a as usize]).normalize();
+    let half = if edge.faces[1] != NONE {
+        // Half-angle plane: contains the edge and n + n'; it vanishes only for a fold back
+        // (n' = −n).
+        let w =
+            e.cross(face_normals[edge.faces[0] as usize] + face_normals[edge.faces[1] as usize]);
+        let len = w.length();
+        if len > 1e-9 {
+            w * (1.0 / len)
+        } else {
+            DVec3::ZERO
+        }
+    } else {
+        DVec3::ZERO
+    };
+    (e, half)
+}
+
+/// Node `i`'s slot boxes from its children (leaf boxes, or the children's own slots) and the
+/// packet planes of its leaf slots.
+fn refit_node(
+    nodes: &mut [Node],
+    packets: &mut [Packet],
+    leaves: &[Leaf],
+    leaf_boxes: &[Aabb],
+    origin: DVec3,
+    i: usize,
+) {
+    for k in 0..WIDTH {
+        let c = nodes[i].child[k];
+        if c == NONE {
+            continue;
+        }
+        if c & LEAF != 0 {
+            let li = (c & !LEAF) as usize;
+            nodes[i].set_slot_box(k, leaf_boxes[li]);
+            let leaf = &leaves[li];
+            let packet = &mut packets[nodes[i].packet as usize];
+            packet.set_plane(0, k, &leaf.face, origin);
+            for (j, side) in leaf.sides.iter().enumerate() {
+                packet.set_plane(j + 1, k, side, origin);
+            }
+        } else {
+            let [lo, hi] = nodes[c as usize].union_f32();
+            let node = &mut nodes[i];
+            for a in 0..3 {
+                node.min[a][k] = lo[a];
+                node.max[a][k] = hi[a];
             }
         }
-        *root_box = if *root & LEAF != 0 {
-            leaf_boxes[(*root & !LEAF) as usize]
-        } else {
-            let node = &nodes[*root as usize];
-            (0..WIDTH).fold(Aabb::EMPTY, |b, k| {
-                if node.child[k] == NONE {
-                    b
-                } else {
-                    b.union(node.slot_box(k))
-                }
-            })
-        };
+    }
+}
 
-        // 6. Limits of the packet filter. Every queried point and every vertex lies in the
-        // root box, so |p − origin| ≤ r. The f32 evaluation of a unit-normal plane at such a
-        // point, with rounded coefficients and point, errs by at most about
-        // 16 · 2⁻²⁴ · r ≈ 1e-6 · r; the slack is four times that.
-        let r = (root_box.max - origin)
-            .abs()
-            .max((root_box.min - origin).abs())
-            .length();
-        let slack = 4e-6 * r + tol;
-        *packet_limits = [
-            super::round_up(band.d_out + slack),
-            super::round_up(band.d_in + slack),
-            super::round_up(slack),
-        ];
+/// Which faces, edges, leaves and nodes a refit recomputes: an entry is marked when its
+/// stamp equals the current generation, so nothing is cleared between refits.
+#[derive(Clone, Debug, Default)]
+pub(super) struct RefitMarks {
+    generation: u32,
+    face: Vec<u32>,
+    edge: Vec<u32>,
+    leaf: Vec<u32>,
+    node: Vec<u32>,
+    /// The moved vertices, ascending.
+    vertices: Vec<u32>,
+    /// The marked faces and edges.
+    pub(super) faces: Vec<u32>,
+    edges: Vec<u32>,
+}
+
+impl RefitMarks {
+    /// Starts a new generation (stamps sized to the hierarchy; all reset on wrap-around).
+    fn begin(&mut self, faces: usize, edges: usize, leaves: usize, nodes: usize) {
+        self.generation = self.generation.wrapping_add(1);
+        if self.generation == 0 {
+            self.face.clear();
+            self.edge.clear();
+            self.leaf.clear();
+            self.node.clear();
+            self.generation = 1;
+        }
+        self.face.resize(faces, 0);
+        self.edge.resize(edges, 0);
+        self.leaf.resize(leaves, 0);
+        self.node.resize(nodes, 0);
+        self.faces.clear();
+        self.edges.clear();
     }
 }
 

@@ -904,3 +904,69 @@ fn packet_filter_is_conservative() {
         assert!(exact_passes > pts.len() / 2);
     }
 }
+
+/// A refit after only a patch of vertices moved recomputes only what depends on them, and
+/// leaves the hierarchy bit for bit as recomputing everything would; a refit to the same
+/// positions changes nothing, and a bad moved vertex is an error that keeps the state.
+#[test]
+fn partial_refit_equals_full_refit() {
+    let (sp, st) = icosphere(3, 0.1);
+    let band = PrismBand::new(0.005, 0.005).expect("band");
+    let mut dph = Dph::build(&sp, &st, band).expect("build");
+    let state = |d: &Dph| {
+        format!(
+            "{:?}{:?}{:?}{:?}{:?}{:?}{:?}{:?}{:?}{:?}",
+            d.leaves,
+            d.leaf_boxes,
+            d.nodes,
+            d.packets,
+            d.root_box,
+            d.packet_limits,
+            d.face_normals,
+            d.edge_dir,
+            d.edge_half,
+            d.positions
+        )
+    };
+    let wavy = deform(&sp, 0.004, 0.08);
+    for round in 0..3 {
+        // a cap (x > 0.05: about a quarter of the sphere) moves, the rest stays bit for bit
+        let moved: Vec<DVec3> = sp
+            .iter()
+            .zip(&wavy)
+            .map(|(p, w)| {
+                if p.x > 0.05 {
+                    *p + (*w - *p) * f64::from(round + 1)
+                } else {
+                    *p
+                }
+            })
+            .collect();
+        let mut full = dph.clone();
+        dph.refit(&moved).expect("refit");
+        assert!(
+            2 * dph.marks.faces.len() < st.len() && !dph.marks.faces.is_empty(),
+            "partial path: {} of {} faces",
+            dph.marks.faces.len(),
+            st.len()
+        );
+        full.positions.copy_from_slice(&moved);
+        full.update_geometry(false);
+        assert_eq!(state(&dph), state(&full), "round {round}");
+        dph.validate().expect("valid");
+        let before = state(&dph);
+        dph.refit(&moved).expect("same positions");
+        assert_eq!(state(&dph), before);
+    }
+    let mut bad = dph.positions().to_vec();
+    let v = (0..bad.len())
+        .find(|&i| bad[i].x > 0.05)
+        .expect("cap vertex");
+    bad[v].y = f64::NAN;
+    let before = state(&dph);
+    assert!(matches!(
+        dph.refit(&bad),
+        Err(DphError::NonFinitePosition { vertex }) if vertex == v
+    ));
+    assert_eq!(state(&dph), before, "kept on error");
+}
