@@ -72,16 +72,24 @@ fn bench(c: &mut Criterion) {
     );
 
     let mut g = c.benchmark_group("dph bracelet arm");
+    // Every vertex moves between two refits (dph_scene::refit_frames).
+    let frames = refit_frames(&positions);
+    let mut k = 0;
     g.bench_function("dph refit + query_batch 20k", |b| {
         b.iter(|| {
-            dph.refit(black_box(&positions)).expect("refit");
+            k ^= 1;
+            dph.refit(black_box(&frames[k])).expect("refit");
             dph.query_batch(black_box(&points), &mut out);
             black_box(&out);
         });
     });
     g.bench_function("dph refit only", |b| {
-        b.iter(|| dph.refit(black_box(&positions)).expect("refit"));
+        b.iter(|| {
+            k ^= 1;
+            dph.refit(black_box(&frames[k])).expect("refit")
+        });
     });
+    dph.refit(&positions).expect("refit");
     g.bench_function("dph query serial 20k", |b| {
         b.iter(|| {
             for p in &points {

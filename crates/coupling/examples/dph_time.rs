@@ -31,13 +31,15 @@ fn main() {
     let points = band_points(&positions, &triangles, band, POINTS);
     let mut out = Vec::with_capacity(POINTS);
     let (mut both, mut refit, mut serial) = (Vec::new(), Vec::new(), Vec::new());
+    // Every vertex moves between two refits (dph_scene::refit_frames).
+    let frames = refit_frames(&positions);
     for _ in 0..reps {
         let t0 = Instant::now();
-        dph.refit(black_box(&positions)).expect("refit");
+        dph.refit(black_box(&frames[1])).expect("refit");
         dph.query_batch(black_box(&points), &mut out);
         black_box(&out);
         let t1 = Instant::now();
-        dph.refit(black_box(&positions)).expect("refit");
+        dph.refit(black_box(&frames[0])).expect("refit");
         let t2 = Instant::now();
         for p in &points {
             black_box(dph.query(*p));

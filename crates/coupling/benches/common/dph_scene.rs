@@ -54,6 +54,21 @@ pub fn capsule() -> (Vec<DVec3>, Vec<[u32; 3]>) {
     (p, t)
 }
 
+/// Two frames to refit to in turn: the capsule and a copy with every vertex moved radially
+/// by up to ±0.1 mm (the refit skips work for vertices that did not move, so refitting to the
+/// same positions over and over would measure nothing).
+pub fn refit_frames(positions: &[DVec3]) -> [Vec<DVec3>; 2] {
+    let moved = positions
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let radial = DVec3::new(p.x, p.y, 0.0).normalize_or_zero();
+            *p + radial * (1e-4 * ((i % 7) as f64 - 3.0) / 3.0)
+        })
+        .collect();
+    [positions.to_vec(), moved]
+}
+
 /// splitmix64 in [0, 1).
 fn next_unit(state: &mut u64) -> f64 {
     *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
