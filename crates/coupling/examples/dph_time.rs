@@ -7,7 +7,6 @@
 #![allow(missing_docs)]
 
 use coupling::dph::{Dph, PrismBand};
-use glam::DVec3;
 use std::hint::black_box;
 use std::time::Instant;
 
