@@ -79,7 +79,11 @@
 //! this gives bit for bit the planes a per-triangle computation would), the leaf planes
 //! and boxes (in parallel for large surfaces), and then the inner boxes and the leaf
 //! packets bottom up (nodes are stored in depth-first order, so a reverse sweep visits
-//! children before parents).
+//! children before parents). Only what depends on a vertex that moved (bit for bit) is
+//! recomputed: the faces around it, their edges, the leaves on those edges and the nodes
+//! above them, so a body of which only a region is simulated pays for that region; the
+//! packets' origin is fixed at build, and the result is the same bit for bit as recomputing
+//! everything (which it does when more than half the faces moved).
 //!
 //! # Layout
 //!

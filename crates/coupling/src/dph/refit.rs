@@ -14,7 +14,8 @@ use rayon::prelude::*;
 
 impl Dph {
     /// Refits the hierarchy to new positions of the same surface (same vertex count and
-    /// triangles as at build). O(n), no allocation, no rebuild.
+    /// triangles as at build): no rebuild, no allocation once its scratch has grown; the work
+    /// is O(n) to find the moved vertices plus O(what depends on them).
     ///
     /// # Errors
     /// [`DphError::PositionCountMismatch`], [`DphError::NonFinitePosition`] or
