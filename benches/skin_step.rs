@@ -69,7 +69,10 @@ fn bench(c: &mut Criterion) {
                     black_box(s)
                 })
             });
-            let n = n.max(1) as f64;
+            if n == 0 {
+                continue; // filtered out
+            }
+            let n = n as f64;
             println!(
                 "{label}: forces+integrator {:.2} ms, geometric constraint {:.2} ms, \
                  {:.0} CG iterations (means over {n} steps)",

@@ -145,16 +145,59 @@ fn solve_lambda_at(
         return Some(lin);
     }
     let c = volume_cubic(x, &d);
-    let poly = |l: f64| c[0] + l * (c[1] + l * (c[2] + l * c[3])) - 6.0 * target;
-    let dpoly = |l: f64| c[1] + l * (2.0 * c[2] + l * 3.0 * c[3]);
-    let roots = real_roots(c[0] - 6.0 * target, c[1], c[2], c[3]);
+    let a = [c[0] - 6.0 * target, c[1], c[2], c[3]];
+    Some(certified_newton(a, lin).unwrap_or_else(|| smallest_root(a, lin)))
+}
+
+/// The root of `a₀ + a₁λ + a₂λ² + a₃λ³` nearest zero by Newton's method from `start` (the
+/// linearised λ, i.e. one Newton step from 0), if it is certified to be the root nearest
+/// zero: with `R` its magnitude, `|a₁| > 2|a₂|R + 3|a₃|R²` makes the cubic monotone on
+/// `[−R, R]`, so no other root is as close. `None` (use [`smallest_root`]) if Newton does
+/// not converge to a root or the bound does not hold, e.g. for a large correction of a
+/// near-sliver. Cheaper than the closed form (no cube roots or cosines), and the same root.
+fn certified_newton(a: [f64; 4], start: f64) -> Option<f64> {
+    let p = |l: f64| a[0] + l * (a[1] + l * (a[2] + l * a[3]));
+    let dp = |l: f64| a[1] + l * (2.0 * a[2] + l * 3.0 * a[3]);
+    let mut l = start;
+    for _ in 0..8 {
+        let d = dp(l);
+        if d == 0.0 || !d.is_finite() {
+            return None;
+        }
+        let next = l - p(l) / d;
+        if !next.is_finite() {
+            return None;
+        }
+        let step = (next - l).abs();
+        l = next;
+        if step <= 1e-15 * l.abs() {
+            break;
+        }
+    }
+    let r = l.abs();
+    let scale = a[0]
+        .abs()
+        .max(a[1].abs() * r)
+        .max(a[2].abs() * r * r)
+        .max(a[3].abs() * r * r * r);
+    let converged = p(l).abs() <= 1e-12 * scale;
+    let nearest = a[1].abs() > 1.01 * (2.0 * a[2].abs() * r + 3.0 * a[3].abs() * r * r);
+    (converged && nearest).then_some(l)
+}
+
+/// The real root of `a₀ + a₁λ + a₂λ² + a₃λ³` with the smallest magnitude from the closed
+/// form ([`real_roots`]), polished by two Newton steps; `fallback` if there is none.
+fn smallest_root(a: [f64; 4], fallback: f64) -> f64 {
+    let poly = |l: f64| a[0] + l * (a[1] + l * (a[2] + l * a[3]));
+    let dpoly = |l: f64| a[1] + l * (2.0 * a[2] + l * 3.0 * a[3]);
+    let roots = real_roots(a[0], a[1], a[2], a[3]);
     let mut best = roots
         .as_slice()
         .iter()
         .copied()
         .filter(|r| r.is_finite())
         .min_by(|a, b| a.abs().total_cmp(&b.abs()))
-        .unwrap_or(lin);
+        .unwrap_or(fallback);
     for _ in 0..2 {
         let dp = dpoly(best);
         if dp.abs() > 1e-300 {
@@ -164,7 +207,7 @@ fn solve_lambda_at(
             }
         }
     }
-    Some(best)
+    best
 }
 
 /// Largest vertex move of one tet projection, in units of the tet's rest size ∛V₀.
@@ -361,6 +404,52 @@ mod tests {
             DVec3::new(0.2, 1.0, 0.1),
             DVec3::new(0.1, 0.2, 1.0),
         ]
+    }
+
+    /// Where the certified Newton root is taken, it is the closed form's root nearest zero
+    /// (to rounding), and it is taken for the small corrections of the scenes; a large
+    /// correction of a flat tet falls back.
+    #[test]
+    fn certified_newton_is_the_nearest_root() {
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        let (mut taken, mut total) = (0, 0);
+        for k in 0..4000 {
+            let mut x = tet();
+            let flat = if k % 10 == 0 { 0.98 } else { 0.3 };
+            for p in &mut x {
+                *p += DVec3::new(rnd(), rnd(), rnd()) * flat * 0.3;
+            }
+            let v = tet_volume(&x);
+            let g = tet_volume_gradient(&x);
+            let w = [1.0, 0.5 + rnd().abs(), 1.0, 2.0 * rnd().abs()];
+            let d: [DVec3; 4] = std::array::from_fn(|i| w[i] * g[i]);
+            let denom: f64 = (0..4).map(|i| w[i] * g[i].length_squared()).sum();
+            // corrections of ±0–10 % (the scenes: a few %), and some of ±60 %
+            let rel = if k % 7 == 0 { 0.6 } else { 0.1 } * rnd();
+            let target = v.abs().max(1e-6) * (1.0 + rel) * v.signum();
+            let c = volume_cubic(&x, &d);
+            let a = [c[0] - 6.0 * target, c[1], c[2], c[3]];
+            let lin = (target - v) / denom;
+            let exact = smallest_root(a, lin);
+            total += 1;
+            if let Some(r) = certified_newton(a, lin) {
+                taken += 1;
+                assert!(
+                    (r - exact).abs() <= 1e-9 * exact.abs().max(1e-12),
+                    "case {k}: newton {r} vs closed form {exact}"
+                );
+            }
+        }
+        assert!(taken * 10 > total * 8, "fast path taken {taken} of {total}");
+        // flat tet, huge correction: the cubic is not monotone out to its root
+        let a = [-1.0, 1e-3, 1.0, -0.2];
+        assert!(certified_newton(a, 1e3).is_none());
     }
 
     #[test]
