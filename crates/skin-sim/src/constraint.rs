@@ -4,7 +4,8 @@
 //! is moved back onto the violated bound along the volume gradient:
 //! `Δx_i = λ · w_i · ∂V/∂x_i`, `w_i = 1/m_i` (0 for fixed vertices). Because `V` is cubic in
 //! the positions, `V(x + λ·w·∇V)` is a cubic polynomial in `λ`; [`solve_lambda`] returns its
-//! real root of smallest magnitude exactly (closed form, polished by two Newton steps), or the
+//! real root of smallest magnitude exactly (Newton from the linearised λ where that root is
+//! certified to be the nearest, else the closed form polished by two Newton steps), or the
 //! Position-Based-Dynamics linearisation `λ = (V* − V)/Σ w_i |∇V_i|²` as an option.
 //!
 //! A tet that is inverted (`V < 0`) is below `V_min > 0` and is therefore restored to positive
