@@ -352,9 +352,12 @@ pub fn project_volumes_with(
             // breast tet moved a vertex 0.37 m and the next step blew up); the capped move
             // goes part of the way and later sweeps/steps finish.
             let reach = (0..4).map(|k| w[k] * g[k].length()).fold(0.0, f64::max);
-            let cap = MAX_MOVE_REST_SIZES * rest_volume[t].abs().cbrt();
-            let lambda = if reach * lambda.abs() > cap && reach > 0.0 {
+            // reach·|λ| > cap ⇔ (reach·|λ|)³ > cap³: no cube root for the usual small move
+            let m = reach * lambda.abs();
+            let cap3 = MAX_MOVE_REST_SIZES.powi(3) * rest_volume[t].abs();
+            let lambda = if reach > 0.0 && m * m * m > cap3 {
                 stats.capped += 1;
+                let cap = MAX_MOVE_REST_SIZES * rest_volume[t].abs().cbrt();
                 lambda.signum() * cap / reach
             } else {
                 lambda
