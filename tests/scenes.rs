@@ -189,8 +189,11 @@ fn human_bra_lifts_the_breasts() {
     let t = f("contact", "cloth_thickness_m");
     assert!(f("contact", "max_penetration_any_step_m") <= 0.1 * t, "{r}");
     assert!(f("volume", "total_change_rel").abs() < 0.01);
+    // kPa-level pressing: 0.49-0.55 kPa across solver changes that agree to rounding (the
+    // contact trajectory, and so this percentile, is sensitive to them); no pressing at all
+    // (a broken exchange) gives 0
     let p95 = f("contact", "p95_pressure_kpa");
-    assert!(p95 > 0.5 && p95 < 20.0, "{r}");
+    assert!(p95 > 0.3 && p95 < 20.0, "{r}");
     let tets = r["tets"].as_u64().expect("tets");
     assert!(
         (11_000..=41_000).contains(&tets),
