@@ -589,7 +589,8 @@ pub struct Dph {
     nodes: Vec<Node>,
     /// `f32` prism planes of the nodes with leaf slots ([`Node::packet`]).
     packets: Vec<Packet>,
-    /// Origin of the packets' coordinates (centre of the hierarchy's box, set at refit).
+    /// Origin of the packets' coordinates (centre of the leaf boxes at build; kept by refits,
+    /// so that a partial refit equals a full one).
     packet_origin: DVec3,
     /// Limits of [`Packet::contains_mask`]: outer cap, inner cap, sides (set at refit).
     packet_limits: [f32; 3],

@@ -122,11 +122,17 @@ impl Dph {
                 }
             }
         }
+        // The leaves of the moved faces and of their edges' faces (a non-manifold edge lists
+        // only its first face, and its half-angle plane is zero: its other faces depend on it
+        // only through their own vertices, i.e. when they moved themselves).
+        m.affected.clear();
+        m.affected.extend_from_slice(&m.faces);
         for &e in &m.edges {
-            for f in edges[e as usize].faces {
-                if f == NONE {
-                    continue;
-                }
+            m.affected
+                .extend(edges[e as usize].faces.iter().filter(|&&f| f != NONE));
+        }
+        for &f in &m.affected {
+            {
                 let li = tri_leaf[f as usize] as usize;
                 if m.leaf[li] == g {
                     continue;
@@ -370,6 +376,8 @@ pub(super) struct RefitMarks {
     /// The marked faces and edges.
     pub(super) faces: Vec<u32>,
     edges: Vec<u32>,
+    /// Faces whose leaves are recomputed (the marked faces and their edges' faces).
+    affected: Vec<u32>,
 }
 
 impl RefitMarks {

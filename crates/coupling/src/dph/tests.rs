@@ -969,4 +969,40 @@ fn partial_refit_equals_full_refit() {
         Err(DphError::NonFinitePosition { vertex }) if vertex == v
     ));
     assert_eq!(state(&dph), before, "kept on error");
+
+    // Non-manifold: two tetrahedra sharing face [0, 1, 2] (listed last, so it is the first
+    // face of none of its edges, whose edge records keep only their first face), plus far
+    // triangles so that the partial path runs. Moving vertex 2 must refit that face's leaf.
+    let mut p = vec![
+        DVec3::new(0.0, 0.0, 0.0),
+        DVec3::new(1.0, 0.0, 0.0),
+        DVec3::new(0.0, 1.0, 0.0),
+        DVec3::new(0.2, 0.2, 1.0),
+        DVec3::new(0.2, 0.2, -1.0),
+    ];
+    let mut t: Vec<[u32; 3]> = vec![
+        [0, 1, 3],
+        [1, 2, 3],
+        [2, 0, 3],
+        [1, 0, 4],
+        [2, 1, 4],
+        [0, 2, 4],
+    ];
+    for k in 0..20u32 {
+        let b = p.len() as u32;
+        let o = DVec3::new(10.0 + 2.0 * f64::from(k), 0.0, 0.0);
+        p.extend([o, o + DVec3::X, o + DVec3::Y]);
+        t.push([b, b + 1, b + 2]);
+    }
+    t.push([0, 1, 2]);
+    let band = PrismBand::new(0.05, 0.05).expect("band");
+    let mut dph = Dph::build(&p, &t, band).expect("build");
+    let mut full = dph.clone();
+    let mut moved = p.clone();
+    moved[2].z += 0.05;
+    dph.refit(&moved).expect("refit");
+    assert!(2 * dph.marks.faces.len() < t.len(), "partial path");
+    full.positions.copy_from_slice(&moved);
+    full.update_geometry(false);
+    assert_eq!(state(&dph), state(&full), "non-manifold face");
 }
