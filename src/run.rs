@@ -301,7 +301,7 @@ fn fitted_obj(
     let mut g = crate::shell::subdivide(g, subdivide)?;
     let (skin, tris) = rest_skin(body);
     let clearance = 1.5 * scene.thickness(&scene.fabric()?);
-    let mut fit = crate::shell::push_outside(&mut g, &skin, tris, clearance)?;
+    let mut fit = crate::shell::push_outside(&mut g, &skin, tris, clearance, "garment.shape")?;
     let target = (1.0 - tightness) * params.size_factor;
     // rest_scale(t) = size_factor × ramp(t): the ramp starts at 1/target so that the rest
     // scale (and the initial positions' scale) is 1 at t = 0: the shell as shipped.

@@ -88,12 +88,14 @@ pub fn subdivide(mut g: Garment, levels: u32) -> Result<Garment> {
 /// Moves every shell vertex that lies inside the skin, or closer to it than `clearance`, out
 /// to `clearance` along the normal of its closest skin triangle (three passes, for vertices
 /// near a crease whose push brings them close to a neighbouring triangle). Vertices more than
-/// 5 cm inside the skin are an error (the shell does not belong to this body).
+/// 5 cm inside the skin are an error naming `field` (the garment does not belong to this
+/// body).
 pub fn push_outside(
     g: &mut Garment,
     skin: &[DVec3],
     skin_tris: &[[u32; 3]],
     clearance: f64,
+    field: &str,
 ) -> Result<ShellFit> {
     let band = PrismBand::new((4.0 * clearance).max(0.01), 0.05)?;
     let dph = Dph::build(skin, skin_tris, band)?;
@@ -129,8 +131,8 @@ pub fn push_outside(
         .fold(0.0, f64::max);
     if max_push > 0.05 {
         bail!(
-            "`garment.shape`: a shell vertex had to move {max_push:.3} m to get outside the \
-             skin; the shell does not fit this body"
+            "`{field}`: a garment vertex had to move {max_push:.3} m to get outside the skin; \
+             the garment does not fit this body"
         );
     }
     Ok(ShellFit {
@@ -147,11 +149,19 @@ pub fn push_outside(
 
 /// Where the ray `origin + t·dir` (`dir` unit) crosses the skin, `t > 0`, ascending; hits
 /// closer than 1 nm to each other (a shared edge or vertex) count once.
-fn ray_crossings(origin: DVec3, dir: DVec3, skin: &[DVec3], skin_tris: &[[u32; 3]]) -> Vec<f64> {
+/// `None` when the ray passes within a relative 1e-7 of a triangle's edge or vertex (where
+/// counting the crossings of the triangles sharing it is not reliable).
+fn ray_crossings_exact(
+    origin: DVec3,
+    dir: DVec3,
+    skin: &[DVec3],
+    skin_tris: &[[u32; 3]],
+) -> Option<Vec<f64>> {
+    const NEAR: f64 = 1e-7;
     let mut ts = Vec::new();
     for t in skin_tris {
         let [a, b, c] = t.map(|i| skin[i as usize]);
-        // Möller–Trumbore, half-open on two edges so a ray through a shared edge counts once.
+        // Möller–Trumbore with barycentrics (u, v, 1 − u − v).
         let (e1, e2) = (b - a, c - a);
         let p = dir.cross(e2);
         let det = e1.dot(p);
@@ -161,23 +171,74 @@ fn ray_crossings(origin: DVec3, dir: DVec3, skin: &[DVec3], skin_tris: &[[u32; 3
         let inv = 1.0 / det;
         let s = origin - a;
         let u = s.dot(p) * inv;
-        if !(0.0..1.0).contains(&u) {
+        if !(-NEAR..=1.0 + NEAR).contains(&u) {
             continue;
         }
         let q = s.cross(e1);
         let v = dir.dot(q) * inv;
-        if v < 0.0 || u + v >= 1.0 {
+        let w = 1.0 - u - v;
+        if v < -NEAR || w < -NEAR {
             continue;
         }
         let t = e2.dot(q) * inv;
-        if t > 0.0 {
+        if t <= 0.0 {
+            continue;
+        }
+        if u.min(v).min(w) < NEAR {
+            return None;
+        }
+        ts.push(t);
+    }
+    ts.sort_by(f64::total_cmp);
+    Some(ts)
+}
+
+/// Where the ray `origin + t·dir` (`dir` unit) crosses the skin, `t > 0`, ascending. A ray
+/// that grazes an edge or a vertex is re-cast, tilted by 1e-4 rad about a fixed set of axes
+/// (deterministic), so that each crossing counts once; the direction used is returned.
+fn ray_crossings(
+    origin: DVec3,
+    dir: DVec3,
+    skin: &[DVec3],
+    skin_tris: &[[u32; 3]],
+) -> (DVec3, Vec<f64>) {
+    let (e1, e2) = dir.any_orthonormal_pair();
+    let tilts = [
+        DVec3::ZERO,
+        e1,
+        e2,
+        -e1,
+        -e2,
+        (e1 + e2) * std::f64::consts::FRAC_1_SQRT_2,
+    ];
+    let mut d = dir;
+    for tilt in tilts {
+        d = (dir + 1e-4 * tilt).normalize();
+        if let Some(ts) = ray_crossings_exact(origin, d, skin, skin_tris) {
+            return (d, ts);
+        }
+    }
+    // Grazing every way (not seen in practice): count along the last tilt, half-open.
+    let mut ts = Vec::new();
+    for t in skin_tris {
+        let [a, b, c] = t.map(|i| skin[i as usize]);
+        let (e1, e2) = (b - a, c - a);
+        let p = d.cross(e2);
+        let det = e1.dot(p);
+        if det.abs() < 1e-14 {
+            continue;
+        }
+        let s = origin - a;
+        let u = s.dot(p) / det;
+        let q = s.cross(e1);
+        let v = d.dot(q) / det;
+        let t = e2.dot(q) / det;
+        if (0.0..1.0).contains(&u) && v >= 0.0 && u + v < 1.0 && t > 0.0 {
             ts.push(t);
         }
     }
     ts.sort_by(f64::total_cmp);
-    // A ray through a shared edge or vertex hits each triangle there: one crossing.
-    ts.dedup_by(|b, a| (*b - *a).abs() < 1e-9);
-    ts
+    (d, ts)
 }
 
 /// Starts a procedural garment on the body from the inside out: every vertex inside the skin
@@ -218,8 +279,7 @@ pub fn start_on_body(
             if len < 1e-9 {
                 return None;
             }
-            let dir = r / len;
-            let ts = ray_crossings(c, dir, skin, skin_tris);
+            let (dir, ts) = ray_crossings(c, r / len, skin, skin_tris);
             let beyond: Vec<f64> = ts.into_iter().filter(|&t| t > len).collect();
             if beyond.len() % 2 == 1 {
                 let to = c + dir * (beyond[0] + clearance);
@@ -248,11 +308,44 @@ pub fn start_on_body(
     // Seam partners pushed onto different surfaces (a crotch seam's two inner arcs onto the
     // two thighs) meet again at their mean; after the second normal push coincident partners
     // stay coincident (the push depends on the position only).
+    const FIELD: &str = "garment.start_on_body";
     close_seams(g);
-    push_outside(g, skin, skin_tris, clearance)?;
+    push_outside(g, skin, skin_tris, clearance, FIELD)?;
     push_spans_outside(g, skin, skin_tris, clearance)?;
     close_seams(g);
-    push_outside(g, skin, skin_tris, clearance)?;
+    push_outside(g, skin, skin_tris, clearance, FIELD)?;
+    // Every vertex must end outside the skin, none moved absurdly far in total.
+    let band = PrismBand::new((4.0 * clearance).max(0.01), 0.05)?;
+    let dph = Dph::build(skin, skin_tris, band)?;
+    let mut hits = Vec::new();
+    dph.query_batch(&g.positions, &mut hits);
+    if let Some((i, d)) = hits
+        .iter()
+        .enumerate()
+        .filter_map(|(i, h)| h.map(|h| (i, h.signed_distance)))
+        .find(|&(_, d)| d < 0.0)
+    {
+        bail!(
+            "`{FIELD}`: garment vertex {i} is still {:.4} m inside the skin after the pushes; \
+             the garment does not fit this part of the body (check `garment.placement` and the \
+             sizes)",
+            -d
+        );
+    }
+    if let Some((i, d)) = g
+        .positions
+        .iter()
+        .zip(&original)
+        .map(|(p, q)| p.distance(*q))
+        .enumerate()
+        .find(|&(_, d)| d > 0.15)
+    {
+        bail!(
+            "`{FIELD}`: garment vertex {i} had to move {d:.3} m in all to get outside the \
+             skin; the garment is not on this part of the body (check `garment.placement` \
+             and the sizes)"
+        );
+    }
     let mut scale: f64 = 1.0;
     for t in &g.triangles {
         for e in 0..3 {
@@ -264,29 +357,21 @@ pub fn start_on_body(
         }
     }
     // Closest approach before any push (the first normal push's own figure is after the rays).
-    let band = PrismBand::new((4.0 * clearance).max(0.01), 0.05)?;
-    let mut hits = Vec::new();
-    Dph::build(skin, skin_tris, band)?.query_batch(&original, &mut hits);
+    dph.query_batch(&original, &mut hits);
     let min_before = hits
         .iter()
         .flatten()
         .map(|h| h.signed_distance)
         .reduce(f64::min);
-    if !hits
-        .iter()
-        .flatten()
-        .any(|h| h.signed_distance < clearance + 0.01)
-    {
+    let near = clearance + 0.01;
+    if !hits.iter().flatten().any(|h| h.signed_distance < near) {
         let mut after = Vec::new();
-        Dph::build(skin, skin_tris, band)?.query_batch(&g.positions, &mut after);
-        if !after
-            .iter()
-            .flatten()
-            .any(|h| h.signed_distance < clearance + 0.01)
-        {
+        dph.query_batch(&g.positions, &mut after);
+        if !after.iter().flatten().any(|h| h.signed_distance < near) {
             bail!(
-                "`garment.start_on_body`: no vertex of garment `{}` is within 1 cm of the skin; \
-                 it is not on the body (check `garment.placement` and the sizes)",
+                "`{FIELD}`: no vertex of garment `{}` comes within {near:.3} m of the skin (the \
+                 clearance plus 1 cm); it is not on the body (check `garment.placement` and the \
+                 sizes)",
                 g.name
             );
         }
@@ -578,18 +663,32 @@ mod tests {
     #[test]
     fn ray_crossings_count_a_closed_body_twice() {
         let (skin, tris) = elliptic_body();
+        // through two vertices of the ring at y = 1 (x = ±0.12): re-cast, two crossings
         let c = DVec3::new(-0.5, 1.0, 0.0);
-        let ts = ray_crossings(c, DVec3::X, &skin, &tris);
+        let (_, ts) = ray_crossings(c, DVec3::X, &skin, &tris);
         assert_eq!(ts.len(), 2, "{ts:?}");
         assert!(
-            (ts[0] - 0.38).abs() < 1e-9 && (ts[1] - 0.62).abs() < 1e-9,
+            (ts[0] - 0.38).abs() < 1e-5 && (ts[1] - 0.62).abs() < 1e-5,
             "{ts:?}"
         );
-        // from inside: one crossing; missing the body: none
-        let inside = ray_crossings(DVec3::new(0.0, 1.0, 0.0), DVec3::Z, &skin, &tris);
+        // from inside: one crossing, also exactly through a vertex of the top rim (a vertex
+        // that is the first corner of none of its triangles) and along a shared edge
+        let o = DVec3::new(0.0, 1.0, 0.0);
+        let (_, inside) = ray_crossings(o, DVec3::Z, &skin, &tris);
         assert_eq!(inside.len(), 1);
         assert!((inside[0] - 0.08).abs() < 1e-3, "{inside:?}");
-        assert!(ray_crossings(DVec3::new(0.0, 2.0, 0.0), DVec3::X, &skin, &tris).is_empty());
+        let rim = skin[8 * 48];
+        let (_, ts) = ray_crossings(o, (rim - o).normalize(), &skin, &tris);
+        assert_eq!(ts.len(), 1, "through the rim vertex: {ts:?}");
+        let mid = 0.5 * (skin[4 * 48] + skin[4 * 48 + 1]);
+        let (_, ts) = ray_crossings(o, (mid - o).normalize(), &skin, &tris);
+        assert_eq!(ts.len(), 1, "through a shared edge: {ts:?}");
+        // missing the body: none
+        assert!(
+            ray_crossings(DVec3::new(0.0, 2.0, 0.0), DVec3::X, &skin, &tris)
+                .1
+                .is_empty()
+        );
     }
 
     /// A band generated inside the body (radius 6 cm in a 12 × 8 cm ellipse) is moved out
@@ -660,7 +759,7 @@ mod tests {
                 triangles: vec![[0, 1, 2]],
             },
         );
-        let fit = push_outside(&mut g, &skin, &tris, 0.0015).expect("push");
+        let fit = push_outside(&mut g, &skin, &tris, 0.0015, "garment.shape").expect("push");
         assert_eq!(fit.pushed_out, 2);
         assert!((g.positions[1].y - 0.0015).abs() < 1e-12);
         assert!((g.positions[2].y - 0.0015).abs() < 1e-12);

@@ -100,11 +100,19 @@ enum MorphShapes {
     },
 }
 
-/// `f` turned (no reflection) and moved to best match `t` in the least-squares sense (2D
-/// Procrustes): a morph from `f` to `t` then interpolates two like-oriented shapes, so its
-/// material directions (warp, weft) go smoothly to those of `t` and it never passes through
-/// a degenerate triangle when the two have the same handedness.
+/// `f` turned and moved to best match `t` in the least-squares sense (2D Procrustes): a morph
+/// from `f` to `t` then interpolates two like-oriented shapes, so its material directions
+/// (warp, weft) go smoothly to those of `t`. `f` is mirrored first when its handedness differs
+/// from `t`'s (a clockwise pattern triangle, e.g. a mirrored UV island: `flatten` always gives
+/// counter-clockwise ones), so the blend never passes through zero area; a mirror image is an
+/// isometry, so the start metric is kept.
 fn align_onto(f: [DVec2; 3], t: [DVec2; 3]) -> [DVec2; 3] {
+    let area = |q: [DVec2; 3]| (q[1] - q[0]).perp_dot(q[2] - q[0]);
+    let f = if area(f) * area(t) < 0.0 {
+        f.map(|p| DVec2::new(-p.x, p.y))
+    } else {
+        f
+    };
     let cf = (f[0] + f[1] + f[2]) / 3.0;
     let ct = (t[0] + t[1] + t[2]) / 3.0;
     let (mut dot, mut cross) = (0.0, 0.0);
@@ -1355,7 +1363,7 @@ mod tests {
     }
 
     #[test]
-    fn align_onto_turns_without_reflecting() {
+    fn align_onto_turns_and_matches_handedness() {
         let t = [DVec2::ZERO, DVec2::new(1.0, 0.0), DVec2::new(0.0, 2.0)];
         let rot = DVec2::from_angle(2.5);
         let f = t.map(|p| rot.rotate(p) + DVec2::new(3.0, -1.0));
@@ -1363,11 +1371,13 @@ mod tests {
         for i in 0..3 {
             assert!(a[i].distance(t[i]) < 1e-12, "{a:?}");
         }
-        // A mirror image keeps its handedness: it is turned, not flipped.
-        let m = t.map(|p| DVec2::new(-p.x, p.y));
+        // A mirror image is flipped back to the target's handedness (then turned): the blend
+        // of the two never has zero area.
+        let m = t.map(|p| DVec2::new(-p.x, p.y) + DVec2::new(0.5, 2.0));
         let a = align_onto(m, t);
-        let area = |q: [DVec2; 3]| (q[1] - q[0]).perp_dot(q[2] - q[0]);
-        assert!((area(a) - area(m)).abs() < 1e-12);
+        for i in 0..3 {
+            assert!(a[i].distance(t[i]) < 1e-12, "{a:?}");
+        }
     }
 
     fn start_of(g: &Garment) -> Vec<DVec3> {

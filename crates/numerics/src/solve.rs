@@ -842,8 +842,6 @@ mod tests {
         spd_with(n, 1)
     }
 
-    /// A random SPD block matrix coupling `i` to `i + 1` and `i + stride` (a strip of width
-    /// `stride`; large enough `n` exercises the parallel vector kernels).
     /// The bisected SSOR gives bit-identical results on one and two rayon threads (the
     /// system is large enough for its halves to run in parallel), a few more iterations than
     /// plain SSOR at most.
@@ -888,6 +886,8 @@ mod tests {
         );
     }
 
+    /// A random SPD block matrix coupling `i` to `i + 1` and `i + stride` (a strip of width
+    /// `stride`; large enough `n` exercises the parallel vector kernels).
     fn spd_with(n: usize, stride: usize) -> BlockMatrix {
         let edges: Vec<(u32, u32)> = (0..n)
             .flat_map(|i| [(i, i + 1), (i, i + stride)])
