@@ -147,10 +147,26 @@ pub fn push_outside(
     })
 }
 
-/// Where the ray `origin + t·dir` (`dir` unit) crosses the skin, `t > 0`, ascending; hits
-/// closer than 1 nm to each other (a shared edge or vertex) count once.
-/// `None` when the ray passes within a relative 1e-7 of a triangle's edge or vertex (where
-/// counting the crossings of the triangles sharing it is not reliable).
+/// Möller–Trumbore: the ray parameter `t` and barycentrics `(u, v, w)` of the ray's
+/// intersection with the plane of triangle `tri`, or `None` if it runs parallel to it.
+fn ray_triangle(origin: DVec3, dir: DVec3, [a, b, c]: [DVec3; 3]) -> Option<(f64, [f64; 3])> {
+    let (e1, e2) = (b - a, c - a);
+    let p = dir.cross(e2);
+    let det = e1.dot(p);
+    if det.abs() < 1e-14 {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let s = origin - a;
+    let u = s.dot(p) * inv;
+    let q = s.cross(e1);
+    let v = dir.dot(q) * inv;
+    Some((e2.dot(q) * inv, [u, v, 1.0 - u - v]))
+}
+
+/// The crossings `t > 0` of the ray with the skin, ascending; `None` when the ray passes
+/// within a relative 1e-7 of a triangle's edge or vertex (where counting the crossings of the
+/// triangles sharing it is not reliable).
 fn ray_crossings_exact(
     origin: DVec3,
     dir: DVec3,
@@ -159,32 +175,15 @@ fn ray_crossings_exact(
 ) -> Option<Vec<f64>> {
     const NEAR: f64 = 1e-7;
     let mut ts = Vec::new();
-    for t in skin_tris {
-        let [a, b, c] = t.map(|i| skin[i as usize]);
-        // Möller–Trumbore with barycentrics (u, v, 1 − u − v).
-        let (e1, e2) = (b - a, c - a);
-        let p = dir.cross(e2);
-        let det = e1.dot(p);
-        if det.abs() < 1e-14 {
+    for tri in skin_tris {
+        let Some((t, bary)) = ray_triangle(origin, dir, tri.map(|i| skin[i as usize])) else {
+            continue;
+        };
+        let inside = bary.iter().all(|&x| x >= -NEAR);
+        if !inside || t <= 0.0 {
             continue;
         }
-        let inv = 1.0 / det;
-        let s = origin - a;
-        let u = s.dot(p) * inv;
-        if !(-NEAR..=1.0 + NEAR).contains(&u) {
-            continue;
-        }
-        let q = s.cross(e1);
-        let v = dir.dot(q) * inv;
-        let w = 1.0 - u - v;
-        if v < -NEAR || w < -NEAR {
-            continue;
-        }
-        let t = e2.dot(q) * inv;
-        if t <= 0.0 {
-            continue;
-        }
-        if u.min(v).min(w) < NEAR {
+        if bary.iter().any(|&x| x < NEAR) {
             return None;
         }
         ts.push(t);
@@ -219,24 +218,12 @@ fn ray_crossings(
         }
     }
     // Grazing every way (not seen in practice): count along the last tilt, half-open.
-    let mut ts = Vec::new();
-    for t in skin_tris {
-        let [a, b, c] = t.map(|i| skin[i as usize]);
-        let (e1, e2) = (b - a, c - a);
-        let p = d.cross(e2);
-        let det = e1.dot(p);
-        if det.abs() < 1e-14 {
-            continue;
-        }
-        let s = origin - a;
-        let u = s.dot(p) / det;
-        let q = s.cross(e1);
-        let v = d.dot(q) / det;
-        let t = e2.dot(q) / det;
-        if (0.0..1.0).contains(&u) && v >= 0.0 && u + v < 1.0 && t > 0.0 {
-            ts.push(t);
-        }
-    }
+    let mut ts: Vec<f64> = skin_tris
+        .iter()
+        .filter_map(|tri| ray_triangle(origin, d, tri.map(|i| skin[i as usize])))
+        .filter(|&(t, [u, v, w])| t > 0.0 && (0.0..1.0).contains(&u) && v >= 0.0 && w > 0.0)
+        .map(|(t, _)| t)
+        .collect();
     ts.sort_by(f64::total_cmp);
     (d, ts)
 }
