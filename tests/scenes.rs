@@ -52,6 +52,15 @@ fn report(scene: &str, steps: Option<usize>, extra: &[&str]) -> serde_json::Valu
     r
 }
 
+/// What every shipped scene keeps: no cloth point deeper than 0.1 × the cloth thickness
+/// after any coupled step, and the tissue volume within 1 %.
+fn assert_sound(r: &serde_json::Value) {
+    let g = |a: &str, b: &str| r[a][b].as_f64().expect("number");
+    let t = g("contact", "cloth_thickness_m");
+    assert!(g("contact", "max_penetration_any_step_m") <= 0.1 * t, "{r}");
+    assert!(g("volume", "total_change_rel").abs() < 0.01, "{r}");
+}
+
 #[test]
 fn every_shipped_scene_validates() {
     let mut n = 0;
@@ -86,9 +95,7 @@ fn skirt_m_squeezes_more_than_l() {
     let l = report("scenes/skirt-l.ron", None, &[]);
     let f = |r: &serde_json::Value, a: &str, b: &str| r[a][b].as_f64().expect("number");
     for r in [&m, &l] {
-        let t = f(r, "contact", "cloth_thickness_m");
-        assert!(f(r, "contact", "max_penetration_any_step_m") <= 0.1 * t);
-        assert!(f(r, "volume", "total_change_rel").abs() < 0.01);
+        assert_sound(r);
     }
     // (0.32 vs 0.13 mm and 0.11 vs 0.05 kPa when written)
     assert!(
@@ -116,9 +123,7 @@ fn human_skirt_m_squeezes_more_than_l() {
     let l = report("scenes/human-skirt-l.ron", None, &[]);
     let f = |r: &serde_json::Value, a: &str, b: &str| r[a][b].as_f64().expect("number");
     for r in [&m, &l] {
-        let t = f(r, "contact", "cloth_thickness_m");
-        assert!(f(r, "contact", "max_penetration_any_step_m") <= 0.1 * t);
-        assert!(f(r, "volume", "total_change_rel").abs() < 0.01);
+        assert_sound(r);
         assert!(f(r, "rigid_baseline", "max_sink_m") < 1e-6, "{r}");
         assert!(
             r["tets"].as_u64().expect("tets") >= 11_000,
@@ -186,9 +191,7 @@ fn human_bra_lifts_the_breasts() {
             .expect("n")
             > 0
     );
-    let t = f("contact", "cloth_thickness_m");
-    assert!(f("contact", "max_penetration_any_step_m") <= 0.1 * t, "{r}");
-    assert!(f("volume", "total_change_rel").abs() < 0.01);
+    assert_sound(&r);
     // kPa-level pressing: 0.49-0.55 kPa across solver changes that agree to rounding (the
     // contact trajectory, and so this percentile, is sensitive to them); no pressing at all
     // (a broken exchange) gives 0
@@ -220,7 +223,6 @@ fn human_bra_lifts_the_breasts() {
 fn human_tights_compress_the_buttocks() {
     let r = report("scenes/human-tights.ron", None, &[]);
     let f = |a: &str, b: &str| r[a][b].as_f64().expect("number");
-    let t = f("contact", "cloth_thickness_m");
     let tets = r["tets"].as_u64().expect("tets");
     assert!(
         (11_000..=41_000).contains(&tets),
@@ -242,8 +244,7 @@ fn human_tights_compress_the_buttocks() {
             > 500,
         "{r}"
     );
-    assert!(f("contact", "max_penetration_any_step_m") <= 0.1 * t, "{r}");
-    assert!(f("volume", "total_change_rel").abs() < 0.01, "{r}");
+    assert_sound(&r);
     // The rigid body is not squeezed; the soft one is, and the garment sinks into it.
     assert!(f("rigid_baseline", "max_sink_m") < 1e-5, "{r}");
     assert!(f("skin", "max_indentation_m") > 3e-4, "{r}");
@@ -282,9 +283,7 @@ fn bra_stays_on_and_presses_the_breasts() {
     );
     let contacts = r["contact"]["contacts_last_step"].as_u64().expect("n");
     assert!(contacts > 500, "{r}");
-    let t = f("contact", "cloth_thickness_m");
-    assert!(f("contact", "max_penetration_any_step_m") <= 0.1 * t, "{r}");
-    assert!(f("volume", "total_change_rel").abs() < 0.01, "{r}");
+    assert_sound(&r);
     // sewn: the cups stay on the band (1.2 mm when written)
     assert!(f("garment", "max_seam_gap_m") < 0.004, "{r}");
     // −0.069 mm (inward) and +0.051 mm (up) when written
@@ -323,10 +322,8 @@ fn trousers_squeeze_the_hips_and_buttocks() {
         let n = r[key]["contacts_last_step"].as_u64().expect("contacts");
         assert!(n > 1000, "{key}: {r}");
     }
-    let t = f("contact", "cloth_thickness_m");
-    assert!(f("contact", "max_penetration_any_step_m") <= 0.1 * t, "{r}");
-    // −0.89 % when written: the 8-12 % tight jersey squeezes 3.5 mm deep
-    assert!(f("volume", "total_change_rel").abs() < 0.01, "{r}");
+    // volume −0.89 % when written: the 8-12 % tight jersey squeezes 3.5 mm deep
+    assert_sound(&r);
     // sewn (2.2 mm when written, under 14 % mean strain)
     assert!(f("garment", "max_seam_gap_m") < 0.004, "{r}");
     assert!(f("rigid_baseline", "max_sink_m") < 1e-5, "{r}");

@@ -1270,14 +1270,7 @@ mod tests {
         // once the fit-in is over.
         let small: Vec<[DVec3; 3]> = big.iter().map(|c| c.map(|p| p / 1.1 * 0.8)).collect();
         let from: Vec<[DVec3; 3]> = big.clone();
-        let params = ClothParams {
-            fit_in: Some(crate::FitIn {
-                initial_scale: 1.0,
-                duration: 0.05,
-            }),
-            gravity: DVec3::ZERO,
-            ..ClothParams::default()
-        };
+        let params = reshape_params();
         let all: Vec<u32> = (0..g.positions.len() as u32).collect();
         let mut cloth = ClothBuilder::new(g.clone(), fabric.clone())
             .params(params)
@@ -1334,14 +1327,7 @@ mod tests {
             .iter()
             .map(|t| t.map(|i| start[i as usize]))
             .collect();
-        let params = ClothParams {
-            fit_in: Some(crate::FitIn {
-                initial_scale: 1.0,
-                duration: 0.05,
-            }),
-            gravity: DVec3::ZERO,
-            ..ClothParams::default()
-        };
+        let params = reshape_params();
         let all: Vec<u32> = (0..g.positions.len() as u32).collect();
         let fabric = Fabric::preset("cotton").expect("cotton");
         let mut cloth = ClothBuilder::new(g, fabric)
@@ -1377,6 +1363,18 @@ mod tests {
         let a = align_onto(m, t);
         for i in 0..3 {
             assert!(a[i].distance(t[i]) < 1e-12, "{a:?}");
+        }
+    }
+
+    /// Weightless, with a pure-reshape fit-in of 0.05 s (the morph tests).
+    fn reshape_params() -> ClothParams {
+        ClothParams {
+            fit_in: Some(crate::FitIn {
+                initial_scale: 1.0,
+                duration: 0.05,
+            }),
+            gravity: DVec3::ZERO,
+            ..ClothParams::default()
         }
     }
 

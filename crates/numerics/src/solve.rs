@@ -119,24 +119,41 @@ pub struct CgWorkspace {
 /// constraint mask changes.
 #[derive(Clone, Debug, Default)]
 struct FreeSlots {
-    pattern: Option<Arc<BlockPattern>>,
-    constrained: Vec<bool>,
+    key: PatternKey,
     ptr: Vec<u32>,
     slots: Vec<u32>,
     /// Position in `slots` of each free row's diagonal slot.
     diag: Vec<u32>,
 }
 
-impl FreeSlots {
-    fn update(&mut self, p: &Arc<BlockPattern>, constrained: &[bool]) {
-        let same = self.pattern.as_ref().is_some_and(|q| Arc::ptr_eq(q, p))
-            && self.constrained == constrained;
-        if same {
-            return;
+/// The pattern and constraint mask a cached per-row structure was built for.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct PatternKey {
+    pattern: Option<Arc<BlockPattern>>,
+    constrained: Vec<bool>,
+}
+
+impl PatternKey {
+    /// Whether `p` (the same `Arc`) and `constrained` are the stored ones; if not, stores them
+    /// (the caller then rebuilds) and returns `false`.
+    pub(crate) fn is_current(&mut self, p: &Arc<BlockPattern>, constrained: &[bool]) -> bool {
+        if self.pattern.as_ref().is_some_and(|q| Arc::ptr_eq(q, p))
+            && self.constrained == constrained
+        {
+            return true;
         }
         self.pattern = Some(p.clone());
         self.constrained.clear();
         self.constrained.extend_from_slice(constrained);
+        false
+    }
+}
+
+impl FreeSlots {
+    fn update(&mut self, p: &Arc<BlockPattern>, constrained: &[bool]) {
+        if self.key.is_current(p, constrained) {
+            return;
+        }
         self.ptr.clear();
         self.slots.clear();
         self.diag.clear();

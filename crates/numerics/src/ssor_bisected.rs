@@ -13,7 +13,7 @@
 //! Each half is swept in a fixed order and the two halves' sums are added in a fixed order,
 //! so the result is bit-identical whatever the rayon thread count.
 
-use crate::solve::{CgSettings, SolveError, SolveInfo, block_inverse};
+use crate::solve::{CgSettings, PatternKey, SolveError, SolveInfo, block_inverse};
 use crate::sparse::{BlockMatrix, BlockPattern};
 use glam::{DMat3, DVec3};
 use std::collections::VecDeque;
@@ -27,8 +27,7 @@ const PAR_MIN_ROWS: usize = 1024;
 /// changes.
 #[derive(Clone, Debug, Default)]
 struct Bisection {
-    pattern: Option<Arc<BlockPattern>>,
-    constrained: Vec<bool>,
+    key: PatternKey,
     /// Original row of each permuted free row: half 0 is `0..split`, half 1 `split..`, each
     /// in ascending original order (the natural ordering's sweeps inside a half).
     row: Vec<u32>,
@@ -83,14 +82,9 @@ fn bfs_order(p: &BlockPattern, constrained: &[bool], start: usize) -> Vec<usize>
 
 impl Bisection {
     fn update(&mut self, p: &Arc<BlockPattern>, constrained: &[bool]) {
-        let same = self.pattern.as_ref().is_some_and(|q| Arc::ptr_eq(q, p))
-            && self.constrained == constrained;
-        if same {
+        if self.key.is_current(p, constrained) {
             return;
         }
-        self.pattern = Some(p.clone());
-        self.constrained.clear();
-        self.constrained.extend_from_slice(constrained);
         self.row.clear();
         self.seg.clear();
         self.slot.clear();

@@ -108,8 +108,7 @@ impl Dph {
         } = self;
         let g = m.generation;
         for &f in &m.faces {
-            let [a, b, c] = triangles[f as usize].map(|v| positions[v as usize]);
-            face_normals[f as usize] = (b - a).cross(c - a).normalize_or_zero();
+            face_normals[f as usize] = face_normal(positions, triangles[f as usize]);
         }
         m.edges.clear();
         for &f in &m.faces {
@@ -232,10 +231,7 @@ impl Dph {
         // 1. Unit face normals.
         let (band, tol) = (*band, *tol);
         let positions = &*positions;
-        let normals = |(n, tri): (&mut DVec3, &[u32; 3])| {
-            let [a, b, c] = tri.map(|v| positions[v as usize]);
-            *n = (b - a).cross(c - a).normalize_or_zero();
-        };
+        let normals = |(n, tri): (&mut DVec3, &[u32; 3])| *n = face_normal(positions, *tri);
         if triangles.len() >= PAR_MIN {
             face_normals
                 .par_iter_mut()
@@ -304,6 +300,12 @@ impl Dph {
         // 6. The root box and the limits of the packet filter.
         self.update_root();
     }
+}
+
+/// Unit normal of a triangle (zero if degenerate).
+fn face_normal(positions: &[DVec3], tri: [u32; 3]) -> DVec3 {
+    let [a, b, c] = tri.map(|v| positions[v as usize]);
+    (b - a).cross(c - a).normalize_or_zero()
 }
 
 /// Unit direction `a → b` of an edge and the unit normal of its half-angle plane (zero at
