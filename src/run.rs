@@ -577,13 +577,6 @@ pub fn build_cloth_fitted(
     Ok((b.build().context("building the garment")?, fit, shell_fit))
 }
 
-/// Drops the triangles with a vertex lower than `h` (along the placement axis, from its
-/// centre) and the vertices no triangle uses; seams and pins are remapped.
-#[cfg(test)]
-fn clip_garment(g: Garment, h: f64) -> Result<Garment> {
-    crate::shell::clip_range(g, Some(h), None)
-}
-
 fn skin_surface(body: &SkinBody, x: &[DVec3]) -> Vec<DVec3> {
     body.skin_vertex_ids()
         .iter()
@@ -1163,6 +1156,7 @@ fn write_outputs(
 
 #[cfg(test)]
 mod tests {
+    use super::*;
 
     #[test]
     fn percentile_is_the_nearest_rank() {
@@ -1171,37 +1165,5 @@ mod tests {
         assert_eq!(percentile(&v, 0.99), 100.0);
         assert_eq!(percentile(&v, 1.0), 100.0);
         assert_eq!(percentile(&[], 0.95), 0.0);
-    }
-    use super::*;
-    use cloth_sim::Placement;
-    use cloth_sim::garments::TubeSize;
-
-    #[test]
-    fn clip_keeps_the_part_above_and_remaps_seams() {
-        let pl = Placement {
-            centre: DVec3::new(0.0, 1.0, 0.0),
-            axis: DVec3::Y,
-        };
-        let size = TubeSize {
-            top_circumference: 0.7,
-            bottom_circumference: 1.0,
-            length: 0.4,
-        };
-        let g = garments::tube(size, 0.05, pl).expect("tube");
-        let (n0, s0) = (g.positions.len(), g.seams.len());
-        let c = clip_garment(g, -0.2).expect("clip");
-        assert!(c.positions.len() < n0 && !c.positions.is_empty());
-        assert!(c.positions.iter().all(|p| p.y >= 0.8 - 1e-12));
-        assert!(c.seams.len() < s0 && !c.seams.is_empty());
-        let n = c.positions.len() as u32;
-        assert!(
-            c.triangles
-                .iter()
-                .flatten()
-                .chain(c.seams.iter().flatten())
-                .all(|&i| i < n)
-        );
-        assert_eq!(c.pattern.as_ref().map(Vec::len), Some(c.positions.len()));
-        assert!(clip_garment(garments::tube(size, 0.05, pl).expect("tube"), 0.5).is_err());
     }
 }

@@ -582,6 +582,28 @@ mod tests {
         assert!(e.to_string().contains("not below"), "{e}");
     }
 
+    /// `clip_below` alone keeps the part above and remaps seams and pattern coordinates; a
+    /// height above the garment's top keeps nothing.
+    #[test]
+    fn clip_below_keeps_the_part_above_and_remaps_seams() {
+        let g = tube();
+        let (n0, s0) = (g.positions.len(), g.seams.len());
+        let c = clip_range(g, Some(-0.2), None).expect("clip");
+        assert!(c.positions.len() < n0 && !c.positions.is_empty());
+        assert!(c.positions.iter().all(|p| p.y >= 0.8 - 1e-12));
+        assert!(c.seams.len() < s0 && !c.seams.is_empty());
+        let n = c.positions.len() as u32;
+        assert!(
+            c.triangles
+                .iter()
+                .flatten()
+                .chain(c.seams.iter().flatten())
+                .all(|&i| i < n)
+        );
+        assert_eq!(c.pattern.as_ref().map(Vec::len), Some(c.positions.len()));
+        assert!(clip_range(tube(), Some(0.5), None).is_err());
+    }
+
     #[test]
     fn subdivision_quadruples_triangles_and_keeps_the_area() {
         let mut g = tube();

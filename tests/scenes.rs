@@ -61,6 +61,30 @@ fn assert_sound(r: &serde_json::Value) {
     assert!(g("volume", "total_change_rel").abs() < 0.01, "{r}");
 }
 
+/// The tissue is in the paper's range of simulated tets (11,000–41,000).
+fn assert_paper_tets(r: &serde_json::Value) {
+    let tets = r["tets"].as_u64().expect("tets");
+    assert!(
+        (11_000..=41_000).contains(&tets),
+        "paper range 11k-41k: {tets}"
+    );
+}
+
+/// A `compare_rigid` run wrote the pictures of both runs, the sink map and the maps.
+fn assert_rigid_comparison_pictures(r: &serde_json::Value) {
+    let files = r["files"].as_array().expect("files");
+    for want in [
+        "garment.png",
+        "garment_rigid.png",
+        "garment_sink.png",
+        "displacement.png",
+        "pressure.png",
+        "strain.png",
+    ] {
+        assert!(files.iter().any(|f| f == want), "{want} missing: {files:?}");
+    }
+}
+
 #[test]
 fn every_shipped_scene_validates() {
     let mut n = 0;
@@ -197,22 +221,8 @@ fn human_bra_lifts_the_breasts() {
     // (a broken exchange) gives 0
     let p95 = f("contact", "p95_pressure_kpa");
     assert!(p95 > 0.3 && p95 < 20.0, "{r}");
-    let tets = r["tets"].as_u64().expect("tets");
-    assert!(
-        (11_000..=41_000).contains(&tets),
-        "paper range 11k-41k: {tets}"
-    );
-    let files = r["files"].as_array().expect("files");
-    for want in [
-        "garment.png",
-        "garment_rigid.png",
-        "garment_sink.png",
-        "displacement.png",
-        "pressure.png",
-        "strain.png",
-    ] {
-        assert!(files.iter().any(|f| f == want), "{want} missing: {files:?}");
-    }
+    assert_paper_tets(&r);
+    assert_rigid_comparison_pictures(&r);
 }
 
 /// Fig. 6 on the MakeHuman male figure: the tights helper shell, cut waist to knees and made
@@ -223,11 +233,7 @@ fn human_bra_lifts_the_breasts() {
 fn human_tights_compress_the_buttocks() {
     let r = report("scenes/human-tights.ron", None, &[]);
     let f = |a: &str, b: &str| r[a][b].as_f64().expect("number");
-    let tets = r["tets"].as_u64().expect("tets");
-    assert!(
-        (11_000..=41_000).contains(&tets),
-        "paper range 11k-41k: {tets}"
-    );
+    assert_paper_tets(&r);
     let fit = &r["garment"]["shell_fit"];
     assert!(fit["max_push_m"].as_f64().expect("push") < 0.005, "{fit}");
     assert!(
@@ -252,17 +258,7 @@ fn human_tights_compress_the_buttocks() {
     // Tight: stretched on average, with pressure on the buttocks.
     assert!(f("garment", "mean_strain") > 0.02, "{r}");
     assert!(f("contact", "p95_pressure_kpa") > 0.1, "{r}");
-    let files = r["files"].as_array().expect("files");
-    for want in [
-        "garment.png",
-        "garment_rigid.png",
-        "garment_sink.png",
-        "displacement.png",
-        "pressure.png",
-        "strain.png",
-    ] {
-        assert!(files.iter().any(|f| f == want), "{want} missing: {files:?}");
-    }
+    assert_rigid_comparison_pictures(&r);
 }
 
 /// The paper's bra scene (Table 1, Fig. 5) on the procedural torso: the chest band with cups,
@@ -307,11 +303,7 @@ fn bra_stays_on_and_presses_the_breasts() {
 fn trousers_squeeze_the_hips_and_buttocks() {
     let r = report("scenes/trousers.ron", None, &[]);
     let f = |a: &str, b: &str| r[a][b].as_f64().expect("number");
-    let tets = r["tets"].as_u64().expect("tets");
-    assert!(
-        (11_000..=41_000).contains(&tets),
-        "paper range 11k-41k: {tets}"
-    );
+    assert_paper_tets(&r);
     let fit = &r["garment"]["shell_fit"];
     assert!(
         fit["pushed_along_rays"].as_u64().expect("rays") > 500,
