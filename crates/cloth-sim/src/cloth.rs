@@ -48,8 +48,10 @@ pub struct Cloth {
     constrained: Vec<bool>,
     pattern: Arc<BlockPattern>,
     system: ImplicitSystem,
-    /// Per slot: the bending Hessian at scale 1 (scalar × I).
+    /// Per slot: the bending Hessian at scale 1 (scalar × I), wing couplings lumped.
     bend_l: Vec<f64>,
+    /// The bending couplings left out of `bend_l`'s pattern.
+    wings: WingCouplings,
     /// Per slot: the unit seam Laplacian (scalar × I).
     seam_l: Vec<f64>,
     /// Per slot: minus the lumped vertex area on the diagonal (drag).
@@ -458,12 +460,12 @@ impl Cloth {
             }
             mass[i] = fabric.density * varea[i];
         }
-        // Sparsity pattern: triangle edges, hinge wings, seams.
-        let mut pairs = Vec::with_capacity(3 * g.triangles.len() + hinges.len() + g.seams.len());
+        // Sparsity pattern: triangle edges and seams. A hinge's two wing vertices share no
+        // edge, so their bending coupling is lumped onto the diagonal (see `WingCouplings`).
+        let mut pairs = Vec::with_capacity(3 * g.triangles.len() + g.seams.len());
         for t in &g.triangles {
             pairs.extend([(t[0], t[1]), (t[1], t[2]), (t[0], t[2])]);
         }
-        pairs.extend(hinges.iter().map(|h| (h.vertices[2], h.vertices[3])));
         pairs.extend(g.seams.iter().map(|s| (s[0], s[1])));
         let pattern = Arc::new(BlockPattern::symmetric(n, pairs));
         let nnz = pattern.nnz();
@@ -474,14 +476,23 @@ impl Cloth {
         };
         // Linear forces as scalar matrices.
         let mut bend_l = vec![0.0; nnz];
+        let mut wing_pairs = Vec::new();
         for h in &hinges {
             for a in 0..4 {
                 for b in 0..4 {
-                    let s = slot(h.vertices[a], h.vertices[b])?;
-                    bend_l[s] -= fabric.bending * h.inv_area * h.weights[a] * h.weights[b];
+                    let (i, j) = (h.vertices[a], h.vertices[b]);
+                    let l = -fabric.bending * h.inv_area * h.weights[a] * h.weights[b];
+                    match pattern.slot(i, j) {
+                        Some(s) => bend_l[s] += l,
+                        None => {
+                            bend_l[slot(i, i)?] -= l.abs();
+                            wing_pairs.push((i, j, l));
+                        }
+                    }
                 }
             }
         }
+        let wings = WingCouplings::new(n, wing_pairs);
         let mut seam_l = vec![0.0; nnz];
         for &[a, b] in &g.seams {
             if a == b {
@@ -589,6 +600,7 @@ impl Cloth {
             system: ImplicitSystem::new(pattern.clone()),
             pattern,
             bend_l,
+            wings,
             seam_l,
             drag_l,
             tri_rhs: vec![[DVec3::ZERO; 3]; ntri],
@@ -1016,6 +1028,7 @@ impl Cloth {
             let (bl, sl, dl) = (&self.bend_l, &self.seam_l, &self.drag_l);
             let (x, v, m) = (&self.x, &self.v, &self.mass);
             let pat = &*self.pattern;
+            let wings = &self.wings;
             let g = self.params.gravity;
             self.system
                 .rhs
@@ -1034,6 +1047,8 @@ impl Cloth {
                         let (k, d) = lin(slot, bl, sl, dl);
                         f += k * (x[j] + h * v[j]) + d * v[j];
                     }
+                    // The exact bending force: what lumping took out of `bend_l`.
+                    f += inv_s2 * (wings.force(i, x) + bd * wings.force(i, v));
                     *r = acc + h * f;
                 });
         }
@@ -1094,6 +1109,50 @@ impl Cloth {
 }
 
 /// Exclusive prefix sum of `counts` (whose entry 0 is 0), returned as pointers.
+/// The bending couplings between two vertices that share no triangle edge or seam: the wing
+/// vertices of a hinge (`x₂`, `x₃`). Keeping them in the system's sparsity pattern would make
+/// its stencil two rings wide and the cloth's Cholesky factor 2–3 times as costly, so the
+/// implicit matrix lumps each onto the diagonal instead: an off-diagonal `l·I` (`l` from
+/// `bend_l`'s terms) is dropped and `|l|·I` subtracted from the vertex's diagonal. The
+/// difference to the exact bending Hessian, `|l|(E_pp + E_qq) ± l(E_pq + E_qp)` per pair, is
+/// positive semidefinite, so the matrix stays an over-estimate of the stiffness (stable, like
+/// the definite membrane Jacobian). The forces stay exact: the right-hand side adds back
+/// `(L − L̃)·x` (and the same for the bending damping), so the static equilibria and the force
+/// the coupling sees do not change; only the implicit step damps these modes slightly more.
+#[derive(Debug, Default)]
+struct WingCouplings {
+    /// CSR over vertices: `partner[ptr[p]..ptr[p + 1]]` with coefficients `l`.
+    ptr: Vec<u32>,
+    partner: Vec<u32>,
+    l: Vec<f64>,
+}
+
+impl WingCouplings {
+    /// From `(p, q, l)` entries (both orders present; repeats summed per entry).
+    fn new(n: usize, mut pairs: Vec<(u32, u32, f64)>) -> Self {
+        pairs.sort_unstable_by_key(|&(p, q, _)| (p, q));
+        let mut count = vec![0u32; n + 1];
+        for &(p, _, _) in &pairs {
+            count[p as usize + 1] += 1;
+        }
+        Self {
+            ptr: prefix(&mut count),
+            partner: pairs.iter().map(|e| e.1).collect(),
+            l: pairs.iter().map(|e| e.2).collect(),
+        }
+    }
+
+    /// `((L − L̃)·y)_p` at scale 1: the exact minus the lumped bending matrix applied to `y`.
+    fn force(&self, p: usize, y: &[DVec3]) -> DVec3 {
+        let (a, b) = (self.ptr[p] as usize, self.ptr[p + 1] as usize);
+        let mut f = DVec3::ZERO;
+        for (&q, &l) in self.partner[a..b].iter().zip(&self.l[a..b]) {
+            f += l.abs() * y[p] + l * y[q as usize];
+        }
+        f
+    }
+}
+
 fn prefix(counts: &mut [u32]) -> Vec<u32> {
     for i in 1..counts.len() {
         counts[i] += counts[i - 1];
@@ -1132,6 +1191,44 @@ mod tests {
         );
     }
 
+    /// The implicit step pushes with the exact bending force although its matrix lumps the
+    /// wing couplings: over a tiny step from rest, `Δv = h·f/m` with `f` the per-element
+    /// forces, on a sheet bent out of plane. Without the lumped part added back to the
+    /// right-hand side, Δv is off by 5·10⁻⁴ of its largest value.
+    #[test]
+    fn step_applies_the_exact_bending_force() {
+        let g = garments::rectangle(0.1, 0.1, 0.02, Placement::default()).expect("rect");
+        let fabric = Fabric::preset("denim").expect("denim");
+        let params = ClothParams {
+            gravity: DVec3::ZERO,
+            ..ClothParams::default()
+        };
+        let mut cloth = Cloth::from_garment(g, fabric, params).expect("build");
+        assert!(
+            !cloth.wings.partner.is_empty(),
+            "the sheet has wing couplings"
+        );
+        for (i, p) in cloth.x.iter_mut().enumerate() {
+            p.z += 0.003 * ((i * 7 % 5) as f64 - 2.0);
+        }
+        let mut f = Vec::new();
+        cloth.internal_forces_into(&mut f);
+        // Tiny enough that h·D and h²·K are negligible beside M (denim's damping is stiff).
+        let h = 1e-12;
+        cloth.step(h).expect("step");
+        let mut worst: f64 = 0.0;
+        let scale = f
+            .iter()
+            .zip(&cloth.mass)
+            .map(|(f, m)| (h * *f / *m).length())
+            .fold(0.0, f64::max);
+        for i in 0..cloth.x.len() {
+            let expect = h * f[i] / cloth.mass[i];
+            worst = worst.max((cloth.v[i] - expect).length() / scale);
+        }
+        assert!(worst < 1e-5, "Δv off by {worst} of its largest value");
+    }
+
     /// The assembled linear bending matrix reproduces the per-hinge forces.
     #[test]
     fn assembled_bending_matches_elements() {
@@ -1155,7 +1252,8 @@ mod tests {
             let (a, b) = cloth.pattern.row_range(i);
             let f: DVec3 = (a..b)
                 .map(|s| cloth.bend_l[s] * cloth.x[cloth.pattern.col(s) as usize])
-                .sum();
+                .sum::<DVec3>()
+                + cloth.wings.force(i, &cloth.x);
             assert!(
                 (f - f_el[i]).length() <= 1e-12 + 1e-9 * f_el[i].length(),
                 "{i}: {f} {}",

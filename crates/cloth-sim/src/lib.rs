@@ -26,7 +26,10 @@
 //! sparse Cholesky (default: faer's supernodal factor of each step's matrix, in single precision
 //! refined by CG to a relative residual of 1e-10 in double, with a double-precision fallback) or
 //! [`snug_numerics`]' warm-started block-Jacobi CG (unconverged on stiff fabrics). Indefinite
-//! Jacobian parts are clamped (see [`forces`]) so the system is SPD.
+//! Jacobian parts are clamped (see [`forces`]) so the system is SPD. The matrix keeps the
+//! mesh's one-ring stencil: bending's wing–wing couplings are lumped onto the diagonal (a
+//! stiffer, still SPD matrix) while the right-hand side keeps the exact bending force
+//! (`docs/model.md`, "Integration").
 //!
 //! ```
 //! use cloth_sim::{ClothBuilder, ClothParams, Fabric, garments};
