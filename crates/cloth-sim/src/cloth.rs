@@ -808,19 +808,23 @@ impl Cloth {
         for (t, r) in self.triangles.iter().zip(&self.rest) {
             let xs = t.map(|i| self.x[i as usize]);
             let vs = t.map(|i| self.v[i as usize]);
-            let e = forces::membrane(r, &m, s, &xs, &vs, Jacobian::Definite);
+            let fe = forces::membrane_force(r, &m, s, &xs, &vs);
             for c in 0..3 {
-                f[t[c] as usize] += e.force[c];
+                f[t[c] as usize] += fe[c];
             }
         }
-        let bd = self.params.damping.bend * self.fabric.bending;
-        for h in &self.hinges {
-            let xs = h.vertices.map(|i| self.x[i as usize]);
-            let vs = h.vertices.map(|i| self.v[i as usize]);
-            let e = forces::bending(h, self.fabric.bending, bd, s, &xs, &vs);
-            for c in 0..4 {
-                f[h.vertices[c] as usize] += e.force[c];
+        // Bending (linear): the lumped matrix plus what lumping took out, i.e. the exact
+        // per-hinge forces (`assembled_bending_matches_elements`).
+        let (inv_s2, bd) = (1.0 / (s * s), self.params.damping.bend);
+        let (x, v) = (&self.x, &self.v);
+        for (i, fi) in f.iter_mut().enumerate() {
+            let (a, b) = self.pattern.row_range(i);
+            let mut fb = self.wings.force(i, x) + bd * self.wings.force(i, v);
+            for slot in a..b {
+                let j = self.pattern.col(slot) as usize;
+                fb += self.bend_l[slot] * (x[j] + bd * v[j]);
             }
+            *fi += inv_s2 * fb;
         }
         let k = self.params.seam_stiffness_for(&self.fabric);
         for &[a, b] in &self.seams {
@@ -1227,6 +1231,65 @@ mod tests {
             worst = worst.max((cloth.v[i] - expect).length() / scale);
         }
         assert!(worst < 1e-5, "Δv off by {worst} of its largest value");
+    }
+
+    /// `internal_forces_into` (force-only membrane kernel, bending through the lumped matrix
+    /// plus the wing couplings) equals the per-element sum of `membrane`, `bending` and
+    /// `seam_spring`, with damping, on a perturbed moving band with a seam.
+    #[test]
+    fn internal_forces_match_the_elements() {
+        let g = garments::band(0.3, 0.05, 0.01, 0.05, Placement::default()).expect("band");
+        let fabric = Fabric::preset("denim").expect("denim");
+        let mut cloth =
+            Cloth::from_garment(g, fabric.clone(), ClothParams::default()).expect("build");
+        for (i, (p, v)) in cloth.x.iter_mut().zip(cloth.v.iter_mut()).enumerate() {
+            let w = (i * 7 % 5) as f64 - 2.0;
+            *p += DVec3::new(0.001 * w, -0.002 * w, 0.003 * w);
+            *v = DVec3::new(0.1 * w, 0.05, -0.2 * w);
+        }
+        assert!(!cloth.seams.is_empty() && !cloth.wings.partner.is_empty());
+        let s = cloth.rest_scale();
+        let (m, mut f_el) = (cloth.membrane(), vec![DVec3::ZERO; cloth.x.len()]);
+        for (t, r) in cloth.triangles.iter().zip(&cloth.rest) {
+            let e = forces::membrane(
+                r,
+                &m,
+                s,
+                &t.map(|i| cloth.x[i as usize]),
+                &t.map(|i| cloth.v[i as usize]),
+                Jacobian::Definite,
+            );
+            for c in 0..3 {
+                f_el[t[c] as usize] += e.force[c];
+            }
+        }
+        let bd = cloth.params.damping.bend * fabric.bending;
+        for h in &cloth.hinges {
+            let xs = h.vertices.map(|i| cloth.x[i as usize]);
+            let vs = h.vertices.map(|i| cloth.v[i as usize]);
+            let e = forces::bending(h, fabric.bending, bd, s, &xs, &vs);
+            for c in 0..4 {
+                f_el[h.vertices[c] as usize] += e.force[c];
+            }
+        }
+        let k = cloth.params.seam_stiffness_for(&fabric);
+        for &[a, b] in &cloth.seams {
+            let (a, b) = (a as usize, b as usize);
+            let e = forces::seam_spring(
+                k,
+                k * cloth.params.damping.seam,
+                &[cloth.x[a], cloth.x[b]],
+                &[cloth.v[a], cloth.v[b]],
+            );
+            f_el[a] += e.force[0];
+            f_el[b] += e.force[1];
+        }
+        let f = cloth.internal_forces();
+        let scale = f_el.iter().map(|f| f.length()).fold(0.0, f64::max);
+        for i in 0..f.len() {
+            let d = (f[i] - f_el[i]).length();
+            assert!(d <= 1e-12 * scale, "{i}: {} vs {}", f[i], f_el[i]);
+        }
     }
 
     /// The assembled linear bending matrix reproduces the per-hinge forces.

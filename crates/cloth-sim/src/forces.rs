@@ -239,6 +239,48 @@ pub fn membrane(
     out
 }
 
+/// The forces of [`membrane`] alone (stretch, shear and their damping), without the
+/// Jacobians: what a reader of the cloth's internal forces needs, at a sixth of the work.
+#[must_use]
+pub fn membrane_force(
+    rest: &TriangleRest,
+    m: &Membrane,
+    s: f64,
+    x: &[DVec3; 3],
+    v: &[DVec3; 3],
+) -> [DVec3; 3] {
+    let inv = 1.0 / s;
+    let area = rest.area * s * s;
+    let al = rest.alpha.map(|a| a * inv);
+    let be = rest.beta.map(|b| b * inv);
+    let wu = al[0] * x[0] + al[1] * x[1] + al[2] * x[2];
+    let wv = be[0] * x[0] + be[1] * x[1] + be[2] * x[2];
+    let mut f = [DVec3::ZERO; 3];
+    for (w, co, k, kd) in [(wu, &al, m.k_weft, m.d_weft), (wv, &be, m.k_warp, m.d_warp)] {
+        let len = w.length();
+        if len <= 1e-300 {
+            continue;
+        }
+        let n = w / len;
+        let wdot = co[0] * v[0] + co[1] * v[1] + co[2] * v[2];
+        let sf = area * (k * (len - 1.0) + kd * n.dot(wdot));
+        for i in 0..3 {
+            f[i] -= (co[i] * sf) * n;
+        }
+    }
+    let g = [
+        al[0] * wv + be[0] * wu,
+        al[1] * wv + be[1] * wu,
+        al[2] * wv + be[2] * wu,
+    ];
+    let cdot = g[0].dot(v[0]) + g[1].dot(v[1]) + g[2].dot(v[2]);
+    let sf = area * (m.k_shear * wu.dot(wv) + m.d_shear * cdot);
+    for i in 0..3 {
+        f[i] -= sf * g[i];
+    }
+    f
+}
+
 /// One triangle's membrane contribution to an implicit-Euler step of size `h`, with the
 /// [`Jacobian::Definite`] position Jacobian: the right-hand side `h·fᵢ + h²·Σⱼ Kᵢⱼ·vⱼ` of each
 /// corner and the nine blocks `−(h²·Kᵢⱼ + h·Dᵢⱼ)`, row-major (`blocks[3i + j]`).
@@ -563,6 +605,33 @@ mod tests {
                 }
                 let d = (r - rhs[i]).length();
                 assert!(d <= 1e-12 * r.length().max(1e-300), "rhs {i}: {d:e}");
+            }
+        }
+    }
+
+    #[test]
+    fn membrane_force_matches_membrane() {
+        let uv = [
+            DVec2::new(0.0, 0.0),
+            DVec2::new(0.02, 0.0),
+            DVec2::new(0.004, 0.018),
+        ];
+        let rest = TriangleRest::new(uv).expect("valid");
+        let base = [
+            DVec3::new(0.1, 0.2, 0.0),
+            DVec3::new(0.12, 0.2, 0.0),
+            DVec3::new(0.104, 0.218, 0.0),
+        ];
+        for (stretch, tilt, s) in [(1.03, 0.0, 1.0), (0.97, 0.004, 1.0), (1.01, -0.003, 1.2)] {
+            let mut x = base.map(|p| (p - base[0]) * stretch + base[0]);
+            x[1].z += tilt;
+            x[2].x += 0.002;
+            let v = vel3();
+            let e = membrane(&rest, &mem(), s, &x, &v, Jacobian::Exact);
+            let f = membrane_force(&rest, &mem(), s, &x, &v);
+            for i in 0..3 {
+                let d = (f[i] - e.force[i]).length();
+                assert!(d <= 1e-12 * e.force[i].length(), "corner {i}: {d:e}");
             }
         }
     }
