@@ -18,3 +18,4 @@ pub mod implicit;
 pub mod solve;
 pub mod sparse;
 mod ssor_bisected;
+pub mod warm_start;

@@ -851,7 +851,7 @@ impl CholeskySolver {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// A random SPD block matrix on a chain pattern.
@@ -905,7 +905,7 @@ mod tests {
 
     /// A random SPD block matrix coupling `i` to `i + 1` and `i + stride` (a strip of width
     /// `stride`; large enough `n` exercises the parallel vector kernels).
-    fn spd_with(n: usize, stride: usize) -> BlockMatrix {
+    pub(crate) fn spd_with(n: usize, stride: usize) -> BlockMatrix {
         let edges: Vec<(u32, u32)> = (0..n)
             .flat_map(|i| [(i, i + 1), (i, i + stride)])
             .filter(|&(i, j)| j < n && i != j)

@@ -11,6 +11,7 @@ use glam::{DMat3, DVec3};
 use snug_numerics::implicit::{ImplicitSystem, LinearSolver};
 use snug_numerics::solve::{CgSettings, Preconditioner};
 use snug_numerics::sparse::BlockPattern;
+use snug_numerics::warm_start::SubspaceWarmStart;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use std::sync::Arc;
@@ -85,8 +86,10 @@ pub struct SkinBody {
     heap: BinaryHeap<Item>,
     grad: Vec<DVec3>,
     system: ImplicitSystem,
-    /// Δv of the last step (the next CG warm start)
+    /// Δv of the last step
     dv: Vec<DVec3>,
+    /// The CG warm start from the last two steps' Δv.
+    warm_start: SubspaceWarmStart,
     dx: Vec<DVec3>,
     projection: ProjectionWorkspace,
     inner_target: Option<Vec<DVec3>>,
@@ -293,6 +296,7 @@ impl SkinBody {
             heap: BinaryHeap::with_capacity(n),
             grad: vec![DVec3::ZERO; n],
             dv: vec![DVec3::ZERO; nd],
+            warm_start: Default::default(),
             dx: vec![DVec3::ZERO; n],
             projection: ProjectionWorkspace::default(),
             inner_target: None,
@@ -530,7 +534,7 @@ impl SkinBody {
         let mut stats = SkinStepStats::default();
         self.global_volume_forces(h);
         self.assemble(h);
-        // prescribed Δv of constrained rows; free rows start CG from the last step's Δv
+        // prescribed Δv of constrained rows
         let nv = self.mesh.surface_vertices;
         for (l, &gi) in self.dofs.iter().enumerate() {
             let gi = gi as usize;
@@ -540,13 +544,21 @@ impl SkinBody {
                     _ => DVec3::ZERO,
                 };
                 self.dv[l] = target_v - self.v[gi];
-            } else if !self.dv[l].is_finite() {
-                self.dv[l] = DVec3::ZERO;
             }
+        }
+        // free rows: CG starts from the best combination of the last two steps' Δv
+        if matches!(self.solver, LinearSolver::Cg(_)) {
+            self.warm_start.apply(
+                &self.system.matrix,
+                &self.system.rhs,
+                &self.constrained,
+                &mut self.dv,
+            );
         }
         let info = self
             .system
             .solve(&self.solver, &self.constrained, &mut self.dv)?;
+        self.warm_start.record(&self.dv, &self.constrained);
         stats.solver_iterations = info.iterations;
         for (l, &gi) in self.dofs.iter().enumerate() {
             let gi = gi as usize;
