@@ -423,11 +423,10 @@ impl SkinBody {
     /// explicitly (see docs/model.md).
     fn assemble(&mut self, h: f64) {
         let m = &self.material;
-        self.assembly
-            .eval(&self.x, &self.v, m.edge_damping, m.volume_damping);
         let inputs = RowInputs {
             dofs: &self.dofs,
             mass: &self.local_mass,
+            x: &self.x,
             v: &self.v,
             external: &self.external_force,
             grad: &self.grad,
@@ -437,10 +436,11 @@ impl SkinBody {
                 DVec3::ZERO
             },
             global_damping: m.global_damping,
+            edge_damping: m.edge_damping,
             volume_damping: m.volume_damping,
         };
         self.system.set_step_size(h);
-        self.assembly.gather(&mut self.system, h, &inputs);
+        self.assembly.assemble(&mut self.system, h, &inputs);
         // implicit external stiffness (e.g. a garment's normal stiffness at contacts)
         for (l, &g) in self.dofs.iter().enumerate() {
             let ke = self.external_stiffness[g as usize];
@@ -645,6 +645,160 @@ mod tests {
             }
             (body.x, body.v)
         })
+    }
+
+    /// The parallel assembly equals a plain serial loop over the elements through
+    /// `ImplicitSystem`'s `add_*` methods: free rows' blocks and right-hand side to 1e-12 of
+    /// their scale, constrained rows their mass block only. On a tube with an active region,
+    /// moving, perturbed, under gravity, external forces and the whole-object volume force.
+    #[test]
+    fn assembly_matches_a_plain_element_loop() {
+        use crate::forces::{edge_kernel, outer, tet_volume_force_gradient};
+        use crate::layers::Region;
+        let targets = TubeParams {
+            segments_around: 24,
+            segments_along: 16,
+            ..TubeParams::default()
+        }
+        .targets()
+        .expect("tube");
+        let mesh = TetLayerBuilder::new(targets)
+            .region(Region::Sphere {
+                centre: [0.0, 0.15, 0.04],
+                radius: 0.08,
+            })
+            .build()
+            .expect("mesh");
+        let material = TissueMaterial {
+            gravity: true,
+            ..TissueMaterial::default()
+        };
+        let mut body = SkinBody::new(mesh, material).expect("body");
+        for (i, (x, v)) in body.x.iter_mut().zip(body.v.iter_mut()).enumerate() {
+            let w = ((i * 7919) % 13) as f64 / 13.0 - 0.5;
+            *x += DVec3::new(0.002 * w, -0.001 * w, 0.0015 * w);
+            *v = DVec3::new(0.03 * w, 0.01, -0.02 * w);
+            body.external_force[i] = DVec3::new(0.0, 0.1 * w, 0.05);
+        }
+        body.external_force[0] = DVec3::new(0.3, 0.0, 0.0);
+        let h = 1.0 / 60.0;
+        body.global_volume_forces(h);
+        body.assemble(h);
+        // the reference
+        let m = &body.material;
+        let pattern = body.system.pattern().clone();
+        let mut sys = ImplicitSystem::new(pattern.clone());
+        sys.begin(h, &body.local_mass);
+        let local = {
+            let mut l = vec![NONE; body.x.len()];
+            for (k, &g) in body.dofs.iter().enumerate() {
+                l[g as usize] = k as u32;
+            }
+            l
+        };
+        let slot = |a: usize, b: usize| pattern.slot(a as u32, b as u32).expect("slot");
+        let gravity = DVec3::new(0.0, -9.81, 0.0);
+        for (l, &g) in body.dofs.iter().enumerate() {
+            let g = g as usize;
+            let mass = body.local_mass[l];
+            sys.add_dfdv(slot(l, l), -m.global_damping * mass * DMat3::IDENTITY);
+            sys.add_force(
+                l,
+                mass * gravity - m.global_damping * mass * body.v[g]
+                    + body.external_force[g]
+                    + body.grad[g],
+            );
+        }
+        let (edges, tets) = body.assembly.elements();
+        for e in edges {
+            let (i, j) = (e.v[0] as usize, e.v[1] as usize);
+            let (f, k, d) = edge_kernel(
+                body.x[i],
+                body.x[j],
+                body.v[i],
+                body.v[j],
+                e.rest,
+                e.k,
+                m.edge_damping * e.k,
+            );
+            for (a, b, sign) in [(i, j, 1.0), (j, i, -1.0)] {
+                let (la, lb) = (local[a] as usize, local[b] as usize);
+                sys.add_force(la, sign * f);
+                sys.add_dfdx(la, slot(la, la), k, body.v[a]);
+                sys.add_dfdx(la, slot(la, lb), -k, body.v[b]);
+                sys.add_dfdv(slot(la, la), d);
+                sys.add_dfdv(slot(la, lb), -d);
+            }
+        }
+        for t in tets.iter().filter(|t| t.k != 0.0) {
+            let p = t.v.map(|i| body.x[i as usize]);
+            let vel = t.v.map(|i| body.v[i as usize]);
+            let (f, g) = tet_volume_force_gradient(&p, &vel, t.rest, t.k, m.volume_damping * t.k);
+            let s = -t.k / (t.rest * t.rest);
+            for a in 0..4 {
+                let la = local[t.v[a] as usize] as usize;
+                sys.add_force(la, f[a]);
+                for b in 0..4 {
+                    let lb = local[t.v[b] as usize] as usize;
+                    let kab = s * outer(g[a], g[b]);
+                    sys.add_dfdx(la, slot(la, lb), kab, vel[b]);
+                    sys.add_dfdv(slot(la, lb), m.volume_damping * kab);
+                }
+            }
+        }
+        let max_abs = |m: &DMat3| m.to_cols_array().iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        let scale = sys.matrix.blocks.iter().map(max_abs).fold(0.0, f64::max);
+        let rscale = sys.rhs.iter().map(|r| r.length()).fold(0.0, f64::max);
+        let (mut free, mut fixed) = (0, 0);
+        for l in 0..body.dofs.len() {
+            let (lo, hi) = pattern.row_range(l);
+            if body.constrained[l] {
+                fixed += 1;
+                for s in lo..hi {
+                    let expect = if s == pattern.diag_slot(l) {
+                        let mass = body.local_mass[l];
+                        DMat3::from_diagonal(DVec3::splat(mass + h * m.global_damping * mass))
+                    } else {
+                        DMat3::ZERO
+                    };
+                    assert!(max_abs(&(body.system.matrix.blocks[s] - expect)) <= 1e-12 * scale);
+                }
+                assert_eq!(body.system.rhs[l], DVec3::ZERO);
+                continue;
+            }
+            free += 1;
+            for s in lo..hi {
+                let d = max_abs(&(body.system.matrix.blocks[s] - sys.matrix.blocks[s]));
+                assert!(d <= 1e-12 * scale, "row {l} slot {s}: {d:e} of {scale:e}");
+            }
+            let d = (body.system.rhs[l] - sys.rhs[l]).length();
+            assert!(d <= 1e-12 * rscale, "rhs {l}: {d:e} of {rscale:e}");
+        }
+        assert!(
+            free > 100 && fixed > 100,
+            "{free} free, {fixed} constrained rows"
+        );
+        // exactly symmetric between free rows, bit for bit
+        for l in (0..body.dofs.len()).filter(|&l| !body.constrained[l]) {
+            let (lo, hi) = pattern.row_range(l);
+            for s in lo..hi {
+                let c = pattern.col(s);
+                if body.constrained[c as usize] {
+                    continue;
+                }
+                let t = slot(c as usize, l);
+                assert_eq!(
+                    body.system.matrix.blocks[s]
+                        .to_cols_array()
+                        .map(f64::to_bits),
+                    body.system.matrix.blocks[t]
+                        .transpose()
+                        .to_cols_array()
+                        .map(f64::to_bits),
+                    "blocks ({l}, {c}) and ({c}, {l})"
+                );
+            }
+        }
     }
 
     #[test]
