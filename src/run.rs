@@ -125,6 +125,10 @@ pub struct GarmentReport {
 #[derive(Clone, Debug, Serialize, Default)]
 pub struct SkinReport {
     pub max_indentation_m: f64,
+    /// The 99th percentile of the skin surface vertices' inward displacement, m (0 if fewer
+    /// than 1 % moved in): a garment's indentation without the single-vertex outliers that
+    /// decide `max_indentation_m` (a fold touching down, one vertex of a crease).
+    pub p99_indentation_m: f64,
     pub max_bulge_m: f64,
     /// Mean displacement from rest of the skin vertices inside the scene's `probe` region, m
     /// (e.g. the breasts under a bra: its y component is the lift).
@@ -829,6 +833,13 @@ pub fn run(
     };
     report.skin = SkinReport {
         max_indentation_m: disp.iter().copied().fold(0.0, |m: f64, d| m.max(-d)),
+        p99_indentation_m: {
+            let mut inward: Vec<f64> = disp.iter().map(|d| (-d).max(0.0)).collect();
+            inward.sort_by(f64::total_cmp);
+            // the value with 1 % of the vertices at or above it
+            let k = inward.len() - inward.len().div_ceil(100).min(inward.len());
+            inward.get(k).copied().unwrap_or(0.0)
+        },
         max_bulge_m: disp.iter().copied().fold(0.0, f64::max),
         probe_mean_displacement_m: probe_mean,
         probe_vertices: probe_n,

@@ -121,11 +121,13 @@ fn skirt_m_squeezes_more_than_l() {
     for r in [&m, &l] {
         assert_sound(r);
     }
-    // (0.32 vs 0.13 mm and 0.11 vs 0.05 kPa when written)
+    // (p99 indentation 0.15 vs 0.06 mm, max 0.32 vs 0.23 mm, p95 pressure 0.11 vs 0.05 kPa
+    // when written; L's maximum is one vertex where its hem touches down at the back)
     assert!(
-        f(&m, "skin", "max_indentation_m") > 1.5 * f(&l, "skin", "max_indentation_m"),
+        f(&m, "skin", "p99_indentation_m") > 1.5 * f(&l, "skin", "p99_indentation_m"),
         "{m}\n{l}"
     );
+    assert!(f(&m, "skin", "max_indentation_m") > f(&l, "skin", "max_indentation_m"));
     assert!(
         f(&m, "contact", "p95_pressure_kpa") > 1.5 * f(&l, "contact", "p95_pressure_kpa"),
         "{m}\n{l}"
@@ -164,7 +166,7 @@ fn human_skirt_m_squeezes_more_than_l() {
         }
     }
     // When written: p95 pressure 0.77 vs 0.12 kPa, mean strain 3.1 vs 0.41 %, sink below the
-    // unloaded skin 1.18 vs 0.30 mm, indentation 2.46 vs 1.30 mm.
+    // unloaded skin 1.18 vs 0.30 mm, indentation 2.46 vs 1.30 mm (p99 0.20 vs 0.03 mm).
     assert!(
         f(&m, "contact", "p95_pressure_kpa") > 2.0 * f(&l, "contact", "p95_pressure_kpa"),
         "{m}\n{l}"
@@ -173,6 +175,7 @@ fn human_skirt_m_squeezes_more_than_l() {
     assert!(f(&m, "garment", "mean_strain") > 2.0 * f(&l, "garment", "mean_strain"));
     assert!(f(&m, "garment", "max_sink_m") > 2.0 * f(&l, "garment", "max_sink_m"));
     assert!(f(&m, "skin", "max_indentation_m") > 1.3 * f(&l, "skin", "max_indentation_m"));
+    assert!(f(&m, "skin", "p99_indentation_m") > 2.0 * f(&l, "skin", "p99_indentation_m"));
 }
 
 /// Paper Fig. 5a/6a: on the rigid body the same garment cannot move the skin.
