@@ -15,7 +15,7 @@
 //! nothing is allocated after [`Assembly::new`]. Rows of constrained vertices (prescribed `Δv`,
 //! read by no solver) get only their mass block and a zero right-hand side.
 
-use crate::forces::{edge_kernel, outer, tet_volume_force_gradient};
+use crate::forces::{outer, tet_volume_force_gradient};
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 use snug_numerics::implicit::ImplicitSystem;
@@ -294,17 +294,35 @@ impl Assembly {
         for re in &self.row_edges[self.edge_ptr[r] as usize..self.edge_ptr[r + 1] as usize] {
             let e = &self.edges[re.edge as usize];
             let (i, j) = (e.v[0] as usize, e.v[1] as usize);
-            let (fe, k, d) =
-                edge_kernel(x[i], x[j], v[i], v[j], e.rest, e.k, inp.edge_damping * e.k);
-            let (me, other) = if re.end == 0 { (i, j) } else { (j, i) };
-            f += if re.end == 0 { fe } else { -fe };
-            let a = -h2 * k - h * d;
-            out[diag] += a;
-            kv += k * v[me];
-            if re.other != NO_SLOT {
-                out[(re.other - first) as usize] -= a;
-                kv -= k * v[other];
+            // `edge_kernel`'s force and Jacobians from their structure: ∂f/∂x = −(k(1 − q)·n nᵀ
+            // + k·q·I), ∂f/∂v = −k_d·n nᵀ, q = max(|d| − L, 0)/|d|; block α·n nᵀ + β·I
+            let d = x[i] - x[j];
+            let len = d.length();
+            if len <= f64::MIN_POSITIVE {
+                continue;
             }
+            let n = d / len;
+            let kd = inp.edge_damping * e.k;
+            let c = len - e.rest;
+            let fe = -(e.k * c + kd * n.dot(v[i] - v[j])) * n;
+            let q = c.max(0.0) / len;
+            let (kn, kq) = (e.k * (1.0 - q), e.k * q);
+            let (alpha, beta) = (h2 * kn + h * kd, h2 * kq);
+            // α ≥ 0 (q < 1): (√α·n)(√α·n)ᵀ is symmetric bit for bit
+            let mut a = outer(alpha.sqrt() * n, alpha.sqrt() * n);
+            a.x_axis.x += beta;
+            a.y_axis.y += beta;
+            a.z_axis.z += beta;
+            let (me, other, fe) = if re.end == 0 { (i, j, fe) } else { (j, i, -fe) };
+            f += fe;
+            out[diag] += a;
+            let dv = if re.other != NO_SLOT {
+                out[(re.other - first) as usize] -= a;
+                v[me] - v[other]
+            } else {
+                v[me]
+            };
+            kv -= (kn * n.dot(dv)) * n + kq * dv;
         }
         let zv = inp.volume_damping;
         for rt in &self.row_tets[self.tet_ptr[r] as usize..self.tet_ptr[r + 1] as usize] {
@@ -315,12 +333,15 @@ impl Assembly {
             let s = -t.k / (t.rest * t.rest);
             let a = rt.corner as usize;
             f += ft[a];
-            let c = -(h2 + h * zv) * s;
+            // blocks −(h² + h·ζ)·s·g_a g_bᵀ as (r·g_a)(r·g_b)ᵀ, r = √(−(h² + hζ)s) (s < 0): the
+            // same products in both rows of a pair, so the two blocks are exact transposes
+            let rs = (-(h2 + h * zv) * s).sqrt();
+            let rga = rs * grad[a];
             let mut gv = 0.0;
             for b in 0..4 {
                 let sl = rt.slots[b];
                 if sl != NO_SLOT {
-                    out[(sl - first) as usize] += c * outer(grad[a], grad[b]);
+                    out[(sl - first) as usize] += outer(rga, rs * grad[b]);
                     gv += grad[b].dot(vel[b]);
                 }
             }
