@@ -14,6 +14,7 @@ use crate::solve::{
     CgSettings, CgWorkspace, CholeskySolver, Preconditioner, SolveError, SolveInfo, solve_pcg_with,
 };
 use crate::sparse::{BlockMatrix, BlockPattern};
+use crate::warm_start::SubspaceWarmStart;
 use glam::{DMat3, DVec3};
 use std::sync::Arc;
 
@@ -50,6 +51,8 @@ pub struct ImplicitSystem {
     pub rhs: Vec<DVec3>,
     h: f64,
     cg: CgWorkspace,
+    /// The CG start of [`ImplicitSystem::solve_warm_started`].
+    warm: SubspaceWarmStart,
     preconditioner: Preconditioner,
     cholesky: Option<CholeskySolver>,
     /// Per row: whether a [`DirectionConstraint`] holds it, its filter `S` (`I − n nᵀ` or 0)
@@ -75,6 +78,7 @@ impl ImplicitSystem {
             rhs: vec![DVec3::ZERO; n],
             h: 0.0,
             cg: CgWorkspace::default(),
+            warm: SubspaceWarmStart::default(),
             preconditioner: Preconditioner::default(),
             cholesky: None,
             dir_on: Vec::new(),
@@ -274,6 +278,31 @@ impl ImplicitSystem {
         self.matrix.blocks[slot] -= self.h * d;
     }
 
+    /// [`ImplicitSystem::solve`] for one step of a sequence: with [`LinearSolver::Cg`], CG
+    /// starts from the Galerkin projection onto the last two solutions
+    /// ([`SubspaceWarmStart`], whose product `A·dv` also spares CG its first one) instead of
+    /// `dv`'s free rows, and the solution is recorded for the next call. With Cholesky it is
+    /// [`ImplicitSystem::solve`].
+    pub fn solve_warm_started(
+        &mut self,
+        solver: &LinearSolver,
+        constrained: &[bool],
+        dv: &mut [DVec3],
+    ) -> Result<SolveInfo, SolveError> {
+        let n = self.rhs.len();
+        if matches!(solver, LinearSolver::Cg(_)) && constrained.len() == n && dv.len() == n {
+            let (m, b, w) = (&self.matrix, &self.rhs, &mut self.warm);
+            self.cg
+                .set_initial_product(|q| w.apply_with_product(m, b, constrained, dv, Some(q)) > 0);
+        }
+        let info = self.solve(solver, constrained, dv);
+        match &info {
+            Ok(_) => self.warm.record(dv, constrained),
+            Err(_) => self.warm.clear(),
+        }
+        info
+    }
+
     /// Solves for `Δv`. `dv` holds the prescribed `Δv` of constrained rows on entry.
     pub fn solve(
         &mut self,
@@ -318,6 +347,69 @@ fn outer(n: DVec3) -> DMat3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `solve_warm_started` over a sequence whose solutions alternate in sign (a period-two
+    /// wobble) on a drift solves every system to the tolerance, for each preconditioner (so each path
+    /// takes over the warm start's product `A·dv`), and needs fewer iterations than
+    /// starting from the last solution.
+    #[test]
+    fn warm_started_solves_follow_an_alternating_sequence() {
+        let n = 2500;
+        let a = crate::solve::tests::spd_with(n, 30);
+        let c: Vec<bool> = (0..n).map(|i| i % 19 == 0).collect();
+        let settings = LinearSolver::Cg(CgSettings {
+            tolerance: 1e-8,
+            max_iterations: 2000,
+            absolute_tolerance: 0.0,
+        });
+        let base: Vec<DVec3> = (0..n)
+            .map(|i| DVec3::new((i % 7) as f64 - 3.0, 1.0, ((i * 5) % 11) as f64 * 0.1))
+            .collect();
+        let other: Vec<DVec3> = (0..n)
+            .map(|i| DVec3::new(0.5, ((i * 3) % 13) as f64 * 0.2 - 1.0, (i % 4) as f64))
+            .collect();
+        for pre in [
+            Preconditioner::BlockJacobi,
+            Preconditioner::BlockSsor(1.4),
+            Preconditioner::BlockSsorBisected(1.4),
+        ] {
+            let mut sys = ImplicitSystem::new(a.pattern.clone());
+            sys.matrix = a.clone();
+            sys.set_preconditioner(pre);
+            let (mut warm_it, mut last_it) = (0, 0);
+            let mut dv_warm = vec![DVec3::ZERO; n];
+            let mut dv_last = vec![DVec3::ZERO; n];
+            let mut y = vec![DVec3::ZERO; n];
+            for step in 0..8 {
+                // solutions sign·x₁ + 0.3·step·x₂: two directions, both in every later span
+                let sign = if step % 2 == 0 { 1.0 } else { -1.0 };
+                let drift = 0.3 * step as f64;
+                sys.rhs = (0..n).map(|i| sign * base[i] + drift * other[i]).collect();
+                let w = sys
+                    .solve_warm_started(&settings, &c, &mut dv_warm)
+                    .expect("warm");
+                let l = sys.solve(&settings, &c, &mut dv_last).expect("last");
+                if step >= 2 {
+                    warm_it += w.iterations;
+                    last_it += l.iterations;
+                }
+                sys.matrix.mul_vec(&dv_warm, &mut y);
+                let (mut r2, mut b2) = (0.0, 0.0);
+                for i in (0..n).filter(|&i| !c[i]) {
+                    r2 += (sys.rhs[i] - y[i]).length_squared();
+                    b2 += sys.rhs[i].length_squared();
+                }
+                assert!(
+                    r2.sqrt() <= 1e-5 * b2.sqrt(),
+                    "{pre:?} step {step}: residual"
+                );
+            }
+            assert!(
+                2 * warm_it < last_it,
+                "{pre:?}: {warm_it} warm vs {last_it} from the last solution"
+            );
+        }
+    }
 
     /// A fully fixed row: the free row solves `A₁₁·Δv₁ = b₁ − A₁₀·z`, the fixed one gets `z`,
     /// and the constraint force is the fixed row's residual over `h`.

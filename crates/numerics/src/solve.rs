@@ -112,6 +112,34 @@ pub struct CgWorkspace {
     t: Vec<DVec3>,
     z: Vec<DVec3>,
     bisected: crate::ssor_bisected::BisectedWorkspace,
+    /// `A·dv` of the next solve's starting `dv`, if the caller knows it
+    /// ([`CgWorkspace::set_initial_product`]); used once.
+    initial_product: Vec<DVec3>,
+    initial_product_set: bool,
+}
+
+impl CgWorkspace {
+    /// Hands the next solve `A·dv` for its starting `dv` (all rows), so it skips that
+    /// product; `fill` writes it. Used by the next solve only, and only if its length fits.
+    pub fn set_initial_product(&mut self, fill: impl FnOnce(&mut Vec<DVec3>) -> bool) {
+        self.initial_product_set = fill(&mut self.initial_product);
+    }
+
+    /// `q = A·dv`, from the product handed over by [`CgWorkspace::set_initial_product`] if
+    /// there is one (then forgotten), else computed.
+    fn initial_residual_product(
+        initial: &mut Vec<DVec3>,
+        set: &mut bool,
+        a: &BlockMatrix,
+        dv: &[DVec3],
+        q: &mut Vec<DVec3>,
+    ) {
+        if std::mem::take(set) && initial.len() == q.len() {
+            std::mem::swap(initial, q);
+        } else {
+            a.mul_vec(dv, q);
+        }
+    }
 }
 
 /// For each free row, its slots whose column is free too (the search direction is zero on
@@ -377,7 +405,13 @@ fn solve_pcg_ssor(
         return Ok(SolveInfo::default());
     }
     // r̂ = (D̃ + L)⁻¹ S(b − A·dv), ĉ = D̃ r̂, x̂ = 0
-    a.mul_vec(dv, &mut ws.q);
+    CgWorkspace::initial_residual_product(
+        &mut ws.initial_product,
+        &mut ws.initial_product_set,
+        a,
+        dv,
+        &mut ws.q,
+    );
     for i in 0..n {
         ws.t[i] = if constrained[i] {
             DVec3::ZERO
@@ -507,6 +541,7 @@ pub fn solve_pcg_with(
             return solve_pcg_ssor(a, b, constrained, dv, settings, relax(omega), ws);
         }
         Preconditioner::BlockSsorBisected(omega) => {
+            let known = std::mem::take(&mut ws.initial_product_set);
             return crate::ssor_bisected::solve(
                 a,
                 b,
@@ -515,6 +550,7 @@ pub fn solve_pcg_with(
                 settings,
                 relax(omega),
                 &mut ws.bisected,
+                known.then_some(&mut ws.initial_product),
             );
         }
         Preconditioner::BlockJacobi => {}
@@ -541,7 +577,13 @@ pub fn solve_pcg_with(
         return Ok(SolveInfo::default());
     }
     // r = S(b − A·dv), c = P⁻¹ r
-    a.mul_vec(dv, &mut ws.q);
+    CgWorkspace::initial_residual_product(
+        &mut ws.initial_product,
+        &mut ws.initial_product_set,
+        a,
+        dv,
+        &mut ws.q,
+    );
     {
         let q = &ws.q;
         for_rows(&mut ws.r, |i, ri| {

@@ -239,9 +239,10 @@ pub(crate) fn solve(
     settings: &CgSettings,
     omega: f64,
     ws: &mut BisectedWorkspace,
+    initial_product: Option<&mut Vec<DVec3>>,
 ) -> Result<SolveInfo, SolveError> {
     // One entry into the rayon pool for the whole solve, so the per-iteration joins are cheap.
-    rayon::scope(|_| solve_in_pool(a, b, constrained, dv, settings, omega, ws))
+    rayon::scope(|_| solve_in_pool(a, b, constrained, dv, settings, omega, ws, initial_product))
 }
 
 fn solve_in_pool(
@@ -252,6 +253,7 @@ fn solve_in_pool(
     settings: &CgSettings,
     omega: f64,
     ws: &mut BisectedWorkspace,
+    initial_product: Option<&mut Vec<DVec3>>,
 ) -> Result<SolveInfo, SolveError> {
     let p = &*a.pattern;
     ws.bis.update(&a.pattern, constrained);
@@ -311,7 +313,10 @@ fn solve_in_pool(
         return Ok(SolveInfo::default());
     }
     // r̂ = (D̃ + L')⁻¹ S(b − A·dv), ĉ = D̃ r̂, x̂ = 0
-    a.mul_vec(dv, &mut ws.product);
+    match initial_product {
+        Some(q) if q.len() == ws.product.len() => std::mem::swap(q, &mut ws.product),
+        _ => a.mul_vec(dv, &mut ws.product),
+    }
     for (q, &i) in bis.row.iter().enumerate() {
         ws.rhs[q] = b[i as usize] - ws.product[i as usize];
     }

@@ -54,6 +54,22 @@ impl SubspaceWarmStart {
         constrained: &[bool],
         dv: &mut [DVec3],
     ) -> usize {
+        self.apply_with_product(a, b, constrained, dv, None)
+    }
+
+    /// [`SubspaceWarmStart::apply`], also writing `A·dv` (all rows) into `product` when
+    /// solutions were used (the CG then skips its first product); returns the same count.
+    ///
+    /// # Panics
+    /// As [`SubspaceWarmStart::apply`].
+    pub fn apply_with_product(
+        &mut self,
+        a: &BlockMatrix,
+        b: &[DVec3],
+        constrained: &[bool],
+        dv: &mut [DVec3],
+        product: Option<&mut Vec<DVec3>>,
+    ) -> usize {
         let n = dv.len();
         assert!(
             b.len() == n && constrained.len() == n && a.pattern.n() == n,
@@ -134,6 +150,14 @@ impl SubspaceWarmStart {
                     c[0] * w1[i]
                 };
             }
+        }
+        if let Some(out) = product {
+            out.clear();
+            out.extend(
+                self.products
+                    .iter()
+                    .map(|[ac, a1, a2]| *ac + c[0] * *a1 + c[1] * *a2),
+            );
         }
         k
     }

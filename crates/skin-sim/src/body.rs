@@ -11,7 +11,6 @@ use glam::{DMat3, DVec3};
 use snug_numerics::implicit::{ImplicitSystem, LinearSolver};
 use snug_numerics::solve::{CgSettings, Preconditioner};
 use snug_numerics::sparse::BlockPattern;
-use snug_numerics::warm_start::SubspaceWarmStart;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use std::sync::Arc;
@@ -88,8 +87,6 @@ pub struct SkinBody {
     system: ImplicitSystem,
     /// Δv of the last step
     dv: Vec<DVec3>,
-    /// The CG warm start from the last two steps' Δv.
-    warm_start: SubspaceWarmStart,
     dx: Vec<DVec3>,
     projection: ProjectionWorkspace,
     inner_target: Option<Vec<DVec3>>,
@@ -296,7 +293,6 @@ impl SkinBody {
             heap: BinaryHeap::with_capacity(n),
             grad: vec![DVec3::ZERO; n],
             dv: vec![DVec3::ZERO; nd],
-            warm_start: Default::default(),
             dx: vec![DVec3::ZERO; n],
             projection: ProjectionWorkspace::default(),
             inner_target: None,
@@ -547,18 +543,9 @@ impl SkinBody {
             }
         }
         // free rows: CG starts from the best combination of the last two steps' Δv
-        if matches!(self.solver, LinearSolver::Cg(_)) {
-            self.warm_start.apply(
-                &self.system.matrix,
-                &self.system.rhs,
-                &self.constrained,
-                &mut self.dv,
-            );
-        }
         let info = self
             .system
-            .solve(&self.solver, &self.constrained, &mut self.dv)?;
-        self.warm_start.record(&self.dv, &self.constrained);
+            .solve_warm_started(&self.solver, &self.constrained, &mut self.dv)?;
         stats.solver_iterations = info.iterations;
         for (l, &gi) in self.dofs.iter().enumerate() {
             let gi = gi as usize;
