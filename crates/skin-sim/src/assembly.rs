@@ -1,21 +1,24 @@
 //! Parallel, deterministic assembly of the skin's implicit-Euler system, one row at a time.
 //!
-//! Each free row (local vertex) `i` evaluates the edges and tets incident to it and writes its
-//! own matrix blocks, `A_ij = M − h·D − h²·K`, and its right-hand side `b_i = h·(f_i +
-//! h·Σ_j K_ij·v_j)`. No per-element buffers, no scatter: an element's kernel is recomputed
-//! by each of its free vertices (an edge twice, a tet up to four times), which is cheaper on
-//! this machine than writing and re-reading its Jacobian blocks (the old two-pass gather
-//! streamed ~15 MB per step on the bracelet arm; docs/benchmarks.md). Rows are split into
-//! fixed groups of about equal slot counts, and the groups run in parallel with rayon.
+//! A parallel pre-pass evaluates every tet once: its volume gradients, scaled so that its
+//! blocks are outer products of them, and the two factors that give its force and `K·v` term
+//! ([`TetRowData`], 112 B per tet). Then each free row (local vertex) `i` evaluates its incident
+//! edges itself (an edge's kernel is cheap, so each of its two rows recomputes it), reads its
+//! incident tets' data, and writes its own matrix blocks, `A_ij = M − h·D − h²·K`, and its
+//! right-hand side `b_i = h·(f_i + h·Σ_j K_ij·v_j)`. No per-slot gather and no scatter: rows
+//! are split into fixed groups of about equal work, and the groups run in parallel with rayon.
+//! (The old two-pass gather stored 168 B per edge and summed per slot over CSR lists; see
+//! docs/benchmarks.md.)
 //!
 //! Every element is evaluated from its vertices in one canonical order, whichever row asks,
-//! so its values are bit-identical in all its rows. Each row adds its edges (by edge id), then
-//! its tets (by tet id), so blocks `(i, j)` and `(j, i)` sum the same contributions in the same
+//! and a block is always a sum of symmetric products (`(√α·n)(√α·n)ᵀ`, `(r·g_a)(r·g_b)ᵀ`), so
+//! its values are bit-identical in all its rows. Each row adds its edges (by edge id), then its
+//! tets (by tet id), so blocks `(i, j)` and `(j, i)` sum the same contributions in the same
 //! order, and the matrix is exactly symmetric. Nothing depends on the number of threads, and
 //! nothing is allocated after [`Assembly::new`]. Rows of constrained vertices (prescribed `Δv`,
 //! read by no solver) get only their mass block and a zero right-hand side.
 
-use crate::forces::{outer, tet_volume_force_gradient};
+use crate::forces::{outer, tet_volume, tet_volume_gradient};
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 use snug_numerics::implicit::ImplicitSystem;
@@ -64,6 +67,17 @@ struct RowTet {
     corner: u32,
 }
 
+/// What the rows need of a tet, computed once per step: its volume gradients scaled by
+/// `r = √(−(h² + h·ζ)·s)` (`s = −k/V₀²`), so its blocks are `(r·g_a)(r·g_b)ᵀ` (the same
+/// products in both rows of a pair: exact transposes), and the factors of `r·g_a` that give its
+/// force and its `K·v` term.
+#[derive(Clone, Copy, Debug, Default)]
+struct TetRowData {
+    rg: [DVec3; 4],
+    force: f64,
+    kv: f64,
+}
+
 /// Per-step inputs of [`Assembly::assemble`] that are not element data.
 pub(crate) struct RowInputs<'a> {
     /// local → global vertex
@@ -91,6 +105,8 @@ pub(crate) struct Assembly {
     /// CSR over local rows: incident active tets, by tet id (empty for constrained rows).
     tet_ptr: Vec<u32>,
     row_tets: Vec<RowTet>,
+    /// Per tet, this step's [`TetRowData`] (zero for inactive tets).
+    tet_pre: Vec<TetRowData>,
     row_constrained: Vec<bool>,
     /// `GROUPS + 1` row bounds of the parallel groups.
     groups: Vec<u32>,
@@ -207,6 +223,7 @@ impl Assembly {
         if let Some(last) = groups.last_mut() {
             *last = n as u32;
         }
+        let ntets = tets.len();
         Self {
             edges,
             tets,
@@ -214,6 +231,7 @@ impl Assembly {
             row_edges,
             tet_ptr,
             row_tets,
+            tet_pre: vec![TetRowData::default(); ntets],
             row_constrained: constrained.to_vec(),
             groups,
         }
@@ -221,7 +239,36 @@ impl Assembly {
 
     /// `A = M − h·D − h²·K` and `b = h·(f + h·K·v)` at `(inp.x, inp.v)` into `sys` (which it
     /// overwrites; constrained rows get only their mass block and a zero right-hand side).
-    pub(crate) fn assemble(&self, sys: &mut ImplicitSystem, h: f64, inp: &RowInputs<'_>) {
+    pub(crate) fn assemble(&mut self, sys: &mut ImplicitSystem, h: f64, inp: &RowInputs<'_>) {
+        // each tet's kernel once, in parallel
+        let (x, v, zv, h2) = (inp.x, inp.v, inp.volume_damping, h * h);
+        let tet = |(t, out): (&TetSpring, &mut TetRowData)| {
+            if t.k == 0.0 {
+                return;
+            }
+            let p = t.v.map(|q| x[q as usize]);
+            let vel = t.v.map(|q| v[q as usize]);
+            let g = tet_volume_gradient(&p);
+            let c = (tet_volume(&p) - t.rest) / t.rest;
+            let gv: f64 = (0..4).map(|i| g[i].dot(vel[i])).sum();
+            let force = -(t.k * c + zv * t.k * gv / t.rest) / t.rest;
+            let s = -t.k / (t.rest * t.rest);
+            let r = (-(h2 + h * zv) * s).sqrt();
+            *out = TetRowData {
+                rg: g.map(|gi| r * gi),
+                force: force / r,
+                kv: s * gv / r,
+            };
+        };
+        if self.tets.len() >= PAR_MIN {
+            self.tets
+                .par_iter()
+                .zip(self.tet_pre.par_iter_mut())
+                .with_min_len(256)
+                .for_each(tet);
+        } else {
+            self.tets.iter().zip(self.tet_pre.iter_mut()).for_each(tet);
+        }
         let pattern = sys.pattern().clone();
         let (n, nnz) = (pattern.n(), pattern.nnz());
         let row_start = |r: usize| if r == n { nnz } else { pattern.row_range(r).0 };
@@ -324,28 +371,17 @@ impl Assembly {
             };
             kv -= (kn * n.dot(dv)) * n + kq * dv;
         }
-        let zv = inp.volume_damping;
         for rt in &self.row_tets[self.tet_ptr[r] as usize..self.tet_ptr[r + 1] as usize] {
-            let t = &self.tets[rt.tet as usize];
-            let p = t.v.map(|q| x[q as usize]);
-            let vel = t.v.map(|q| v[q as usize]);
-            let (ft, grad) = tet_volume_force_gradient(&p, &vel, t.rest, t.k, zv * t.k);
-            let s = -t.k / (t.rest * t.rest);
-            let a = rt.corner as usize;
-            f += ft[a];
-            // blocks −(h² + h·ζ)·s·g_a g_bᵀ as (r·g_a)(r·g_b)ᵀ, r = √(−(h² + hζ)s) (s < 0): the
-            // same products in both rows of a pair, so the two blocks are exact transposes
-            let rs = (-(h2 + h * zv) * s).sqrt();
-            let rga = rs * grad[a];
-            let mut gv = 0.0;
+            let t = &self.tet_pre[rt.tet as usize];
+            let rga = t.rg[rt.corner as usize];
+            f += t.force * rga;
+            kv += t.kv * rga;
             for b in 0..4 {
                 let sl = rt.slots[b];
                 if sl != NO_SLOT {
-                    out[(sl - first) as usize] += outer(rga, rs * grad[b]);
-                    gv += grad[b].dot(vel[b]);
+                    out[(sl - first) as usize] += outer(rga, t.rg[b]);
                 }
             }
-            kv += (s * gv) * grad[a];
         }
         *rhs = h * f + h2 * kv;
     }
