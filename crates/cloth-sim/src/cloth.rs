@@ -826,6 +826,11 @@ impl Cloth {
             }
             *fi += inv_s2 * fb;
         }
+        self.add_seam_forces(f);
+    }
+
+    /// Adds the seam springs' forces (with damping) to `f`.
+    fn add_seam_forces(&self, f: &mut [DVec3]) {
         let k = self.params.seam_stiffness_for(&self.fabric);
         for &[a, b] in &self.seams {
             let (a, b) = (a as usize, b as usize);
@@ -1234,8 +1239,8 @@ mod tests {
     }
 
     /// `internal_forces_into` (force-only membrane kernel, bending through the lumped matrix
-    /// plus the wing couplings) equals the per-element sum of `membrane`, `bending` and
-    /// `seam_spring`, with damping, on a perturbed moving band with a seam.
+    /// plus the wing couplings) equals the per-element sum of `membrane` and `bending` (plus
+    /// the same seam forces), with damping, on a perturbed moving band with a seam.
     #[test]
     fn internal_forces_match_the_elements() {
         let g = garments::band(0.3, 0.05, 0.01, 0.05, Placement::default()).expect("band");
@@ -1272,18 +1277,7 @@ mod tests {
                 f_el[h.vertices[c] as usize] += e.force[c];
             }
         }
-        let k = cloth.params.seam_stiffness_for(&fabric);
-        for &[a, b] in &cloth.seams {
-            let (a, b) = (a as usize, b as usize);
-            let e = forces::seam_spring(
-                k,
-                k * cloth.params.damping.seam,
-                &[cloth.x[a], cloth.x[b]],
-                &[cloth.v[a], cloth.v[b]],
-            );
-            f_el[a] += e.force[0];
-            f_el[b] += e.force[1];
-        }
+        cloth.add_seam_forces(&mut f_el);
         let f = cloth.internal_forces();
         let scale = f_el.iter().map(|f| f.length()).fold(0.0, f64::max);
         for i in 0..f.len() {

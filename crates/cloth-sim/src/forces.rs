@@ -562,29 +562,44 @@ mod tests {
         ]
     }
 
+    /// The tests' rest triangle (2 cm, slightly sheared).
+    fn test_rest() -> TriangleRest {
+        let uv = [
+            DVec2::new(0.0, 0.0),
+            DVec2::new(0.02, 0.0),
+            DVec2::new(0.004, 0.018),
+        ];
+        TriangleRest::new(uv).expect("valid")
+    }
+
+    /// Stretched, compressed, sheared and tilted corners of [`test_rest`]'s triangle, with
+    /// two pattern scales.
+    fn test_states() -> Vec<([DVec3; 3], f64)> {
+        let base = [
+            DVec3::new(0.1, 0.2, 0.0),
+            DVec3::new(0.12, 0.2, 0.0),
+            DVec3::new(0.104, 0.218, 0.0),
+        ];
+        [(1.03, 0.0, 1.0), (0.97, 0.004, 1.0), (1.01, -0.003, 1.2)]
+            .into_iter()
+            .map(|(stretch, tilt, s)| {
+                let mut x = base.map(|p| (p - base[0]) * stretch + base[0]);
+                x[1].z += tilt;
+                x[2].x += 0.002;
+                (x, s)
+            })
+            .collect()
+    }
+
     fn max_abs(m: &DMat3) -> f64 {
         m.to_cols_array().iter().fold(0.0, |a, x| a.max(x.abs()))
     }
 
     #[test]
     fn membrane_step_matches_assembled_membrane() {
-        let uv = [
-            DVec2::new(0.0, 0.0),
-            DVec2::new(0.02, 0.0),
-            DVec2::new(0.004, 0.018),
-        ];
-        let rest = TriangleRest::new(uv).expect("valid");
-        let base = [
-            DVec3::new(0.1, 0.2, 0.0),
-            DVec3::new(0.12, 0.2, 0.0),
-            DVec3::new(0.104, 0.218, 0.0),
-        ];
+        let rest = test_rest();
         let h = 1.0 / 60.0;
-        // Stretched, compressed, sheared and tilted configurations, two pattern scales.
-        for (stretch, tilt, s) in [(1.03, 0.0, 1.0), (0.97, 0.004, 1.0), (1.01, -0.003, 1.2)] {
-            let mut x = base.map(|p| (p - base[0]) * stretch + base[0]);
-            x[1].z += tilt;
-            x[2].x += 0.002;
+        for (x, s) in test_states() {
             let v = vel3();
             let e = membrane(&rest, &mem(), s, &x, &v, Jacobian::Definite);
             let (rhs, blocks) = membrane_step(&rest, &mem(), s, &x, &v, h);
@@ -611,21 +626,8 @@ mod tests {
 
     #[test]
     fn membrane_force_matches_membrane() {
-        let uv = [
-            DVec2::new(0.0, 0.0),
-            DVec2::new(0.02, 0.0),
-            DVec2::new(0.004, 0.018),
-        ];
-        let rest = TriangleRest::new(uv).expect("valid");
-        let base = [
-            DVec3::new(0.1, 0.2, 0.0),
-            DVec3::new(0.12, 0.2, 0.0),
-            DVec3::new(0.104, 0.218, 0.0),
-        ];
-        for (stretch, tilt, s) in [(1.03, 0.0, 1.0), (0.97, 0.004, 1.0), (1.01, -0.003, 1.2)] {
-            let mut x = base.map(|p| (p - base[0]) * stretch + base[0]);
-            x[1].z += tilt;
-            x[2].x += 0.002;
+        let rest = test_rest();
+        for (x, s) in test_states() {
             let v = vel3();
             let e = membrane(&rest, &mem(), s, &x, &v, Jacobian::Exact);
             let f = membrane_force(&rest, &mem(), s, &x, &v);
@@ -638,12 +640,7 @@ mod tests {
 
     #[test]
     fn membrane_fd_stretched_and_compressed() {
-        let uv = [
-            DVec2::new(0.0, 0.0),
-            DVec2::new(0.02, 0.0),
-            DVec2::new(0.004, 0.018),
-        ];
-        let rest = TriangleRest::new(uv).expect("valid");
+        let rest = test_rest();
         // Stretched, sheared and rotated out of plane.
         let x = [
             DVec3::new(0.1, 0.2, 0.0),
@@ -811,12 +808,7 @@ mod tests {
 
     #[test]
     fn internal_forces_conserve_momentum() {
-        let uv = [
-            DVec2::new(0.0, 0.0),
-            DVec2::new(0.02, 0.0),
-            DVec2::new(0.004, 0.018),
-        ];
-        let rest = TriangleRest::new(uv).expect("valid");
+        let rest = test_rest();
         let x = [
             DVec3::new(0.1, 0.2, 0.0),
             DVec3::new(0.125, 0.203, 0.004),
