@@ -125,9 +125,10 @@ pub struct GarmentReport {
 #[derive(Clone, Debug, Serialize, Default)]
 pub struct SkinReport {
     pub max_indentation_m: f64,
-    /// The 99th percentile of the skin surface vertices' inward displacement, m (0 if fewer
-    /// than 1 % moved in): a garment's indentation without the single-vertex outliers that
-    /// decide `max_indentation_m` (a fold touching down, one vertex of a crease).
+    /// The 99th percentile of the skin surface vertices' inward displacement, m: the value
+    /// with ⌈N/100⌉ of the N vertices at or above it (so the maximum when N ≤ 100; 0 if fewer
+    /// moved in). A garment's indentation without the single-vertex outliers that decide
+    /// `max_indentation_m` (a fold touching down, one vertex of a crease).
     pub p99_indentation_m: f64,
     pub max_bulge_m: f64,
     /// Mean displacement from rest of the skin vertices inside the scene's `probe` region, m

@@ -1117,7 +1117,6 @@ impl Cloth {
     }
 }
 
-/// Exclusive prefix sum of `counts` (whose entry 0 is 0), returned as pointers.
 /// The bending couplings between two vertices that share no triangle edge or seam: the wing
 /// vertices of a hinge (`x₂`, `x₃`). Keeping them in the system's sparsity pattern would make
 /// its stencil two rings wide and the cloth's Cholesky factor 2–3 times as costly, so the
@@ -1162,6 +1161,7 @@ impl WingCouplings {
     }
 }
 
+/// Exclusive prefix sum of `counts` (whose entry 0 is 0), returned as pointers.
 fn prefix(counts: &mut [u32]) -> Vec<u32> {
     for i in 1..counts.len() {
         counts[i] += counts[i - 1];

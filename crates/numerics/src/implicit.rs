@@ -348,6 +348,58 @@ fn outer(n: DVec3) -> DMat3 {
 mod tests {
     use super::*;
 
+    /// A product handed over for a solve that returns early (zero right-hand side) is not
+    /// left for the next solve: a plain solve from another start afterwards still converges
+    /// to the true solution, on every preconditioner path.
+    #[test]
+    fn a_handed_over_product_never_goes_stale() {
+        let n = 2500;
+        let a = crate::solve::tests::spd_with(n, 30);
+        let c: Vec<bool> = (0..n).map(|i| i % 19 == 0).collect();
+        let settings = LinearSolver::Cg(CgSettings {
+            tolerance: 1e-10,
+            max_iterations: 3000,
+            absolute_tolerance: 0.0,
+        });
+        let b: Vec<DVec3> = (0..n)
+            .map(|i| DVec3::new((i % 7) as f64, 1.0, -0.5))
+            .collect();
+        for pre in [
+            Preconditioner::BlockJacobi,
+            Preconditioner::BlockSsor(1.4),
+            Preconditioner::BlockSsorBisected(1.4),
+        ] {
+            let mut sys = ImplicitSystem::new(a.pattern.clone());
+            sys.matrix = a.clone();
+            sys.set_preconditioner(pre);
+            let mut dv = vec![DVec3::ZERO; n];
+            for _ in 0..2 {
+                sys.rhs = b.clone();
+                sys.solve_warm_started(&settings, &c, &mut dv)
+                    .expect("warm");
+            }
+            sys.rhs = vec![DVec3::ZERO; n];
+            let mut zero = vec![DVec3::ZERO; n];
+            sys.solve_warm_started(&settings, &c, &mut zero)
+                .expect("zero rhs");
+            sys.rhs = b.clone();
+            let mut x = vec![DVec3::splat(0.3); n];
+            sys.solve(&settings, &c, &mut x).expect("plain");
+            let mut y = vec![DVec3::ZERO; n];
+            sys.matrix.mul_vec(&x, &mut y);
+            let (mut r2, mut b2) = (0.0, 0.0);
+            for i in (0..n).filter(|&i| !c[i]) {
+                r2 += (b[i] - y[i]).length_squared();
+                b2 += b[i].length_squared();
+            }
+            assert!(
+                r2.sqrt() <= 1e-6 * b2.sqrt(),
+                "{pre:?}: {}",
+                (r2 / b2).sqrt()
+            );
+        }
+    }
+
     /// `solve_warm_started` over a sequence whose solutions alternate in sign (a period-two
     /// wobble) on a drift solves every system to the tolerance, for each preconditioner (so each path
     /// takes over the warm start's product `A·dv`), and needs fewer iterations than

@@ -125,16 +125,16 @@ impl CgWorkspace {
         self.initial_product_set = fill(&mut self.initial_product);
     }
 
-    /// `q = A·dv`, from the product handed over by [`CgWorkspace::set_initial_product`] if
-    /// there is one (then forgotten), else computed.
+    /// `q = A·dv`: the product handed over by [`CgWorkspace::set_initial_product`] if `known`
+    /// (the flag, taken once at the top of [`solve_pcg_with`]), else computed.
     fn initial_residual_product(
         initial: &mut Vec<DVec3>,
-        set: &mut bool,
+        known: bool,
         a: &BlockMatrix,
         dv: &[DVec3],
         q: &mut Vec<DVec3>,
     ) {
-        if std::mem::take(set) && initial.len() == q.len() {
+        if known && initial.len() == q.len() {
             std::mem::swap(initial, q);
         } else {
             a.mul_vec(dv, q);
@@ -376,6 +376,7 @@ fn solve_pcg_ssor(
     settings: &CgSettings,
     omega: f64,
     ws: &mut CgWorkspace,
+    known: bool,
 ) -> Result<SolveInfo, SolveError> {
     let n = a.pattern.n();
     for v in [
@@ -405,13 +406,7 @@ fn solve_pcg_ssor(
         return Ok(SolveInfo::default());
     }
     // r̂ = (D̃ + L)⁻¹ S(b − A·dv), ĉ = D̃ r̂, x̂ = 0
-    CgWorkspace::initial_residual_product(
-        &mut ws.initial_product,
-        &mut ws.initial_product_set,
-        a,
-        dv,
-        &mut ws.q,
-    );
+    CgWorkspace::initial_residual_product(&mut ws.initial_product, known, a, dv, &mut ws.q);
     for i in 0..n {
         ws.t[i] = if constrained[i] {
             DVec3::ZERO
@@ -522,6 +517,8 @@ pub fn solve_pcg_with(
     preconditioner: Preconditioner,
     ws: &mut CgWorkspace,
 ) -> Result<SolveInfo, SolveError> {
+    // a product handed over for this solve is used by it or by nobody (early returns too)
+    let known = std::mem::take(&mut ws.initial_product_set);
     let n = a.pattern.n();
     if constrained.len() != n {
         return Err(SolveError::MaskLength {
@@ -538,10 +535,9 @@ pub fn solve_pcg_with(
     };
     match preconditioner {
         Preconditioner::BlockSsor(omega) => {
-            return solve_pcg_ssor(a, b, constrained, dv, settings, relax(omega), ws);
+            return solve_pcg_ssor(a, b, constrained, dv, settings, relax(omega), ws, known);
         }
         Preconditioner::BlockSsorBisected(omega) => {
-            let known = std::mem::take(&mut ws.initial_product_set);
             return crate::ssor_bisected::solve(
                 a,
                 b,
@@ -577,13 +573,7 @@ pub fn solve_pcg_with(
         return Ok(SolveInfo::default());
     }
     // r = S(b − A·dv), c = P⁻¹ r
-    CgWorkspace::initial_residual_product(
-        &mut ws.initial_product,
-        &mut ws.initial_product_set,
-        a,
-        dv,
-        &mut ws.q,
-    );
+    CgWorkspace::initial_residual_product(&mut ws.initial_product, known, a, dv, &mut ws.q);
     {
         let q = &ws.q;
         for_rows(&mut ws.r, |i, ri| {

@@ -33,7 +33,9 @@ pub struct SubspaceWarmStart {
 const ROWS_PER_TASK: usize = 256;
 
 impl SubspaceWarmStart {
-    /// Forgets the recorded solutions (e.g. after a change of pattern or constraints).
+    /// Forgets the recorded solutions. Not needed after a change of constraints (rows
+    /// constrained now are masked out of the history) or of size (a history of another size is
+    /// dropped).
     pub fn clear(&mut self) {
         self.count = 0;
     }
@@ -80,9 +82,22 @@ impl SubspaceWarmStart {
                 dv[i] = DVec3::ZERO;
             }
         }
+        // a history of another size (pattern changed) is dropped; rows constrained now but
+        // free when recorded are zeroed (the start must keep their prescribed values, and
+        // the product must be A·dv for exactly that dv)
+        if self.prev[..self.count.min(2)].iter().any(|p| p.len() != n) {
+            self.count = 0;
+        }
         let k = self.count.min(2);
         if k == 0 {
             return 0;
+        }
+        for p in &mut self.prev[..k] {
+            for (x, &c) in p.iter_mut().zip(constrained) {
+                if c {
+                    *x = DVec3::ZERO;
+                }
+            }
         }
         let with_xc = (0..n).any(|i| constrained[i] && dv[i] != DVec3::ZERO);
         let (p, blocks) = (&*a.pattern, &a.blocks);
@@ -136,6 +151,8 @@ impl SubspaceWarmStart {
             ]
         } else if g[0][0] > 0.0 {
             [r[0] / g[0][0], 0.0]
+        } else if k == 2 && g[1][1] > 0.0 {
+            [0.0, r[1] / g[1][1]]
         } else {
             [0.0, 0.0]
         };
@@ -308,6 +325,43 @@ mod tests {
         for i in 0..n {
             assert!((dv[i] - x[i]).length() < 1e-12, "row {i}");
         }
+    }
+
+    /// Rows that were free when the history was recorded and are constrained now keep their
+    /// prescribed values, and the product handed over is `A·dv` for the start as returned;
+    /// a history of another size is dropped.
+    #[test]
+    fn history_follows_a_changed_mask() {
+        let n = 300;
+        let a = spd_with(n, 12);
+        let c_then = vec![false; n];
+        let c_now: Vec<bool> = (0..n).map(|i| i % 5 == 0).collect();
+        let b = vector(n, 11);
+        let mut ws = SubspaceWarmStart::default();
+        ws.record(&vector(n, 12), &c_then);
+        ws.record(&vector(n, 13), &c_then);
+        let prescribed = vector(n, 14);
+        let mut dv: Vec<DVec3> = (0..n)
+            .map(|i| if c_now[i] { prescribed[i] } else { DVec3::ZERO })
+            .collect();
+        let mut product = Vec::new();
+        assert_eq!(
+            ws.apply_with_product(&a, &b, &c_now, &mut dv, Some(&mut product)),
+            2
+        );
+        let exact = times(&a, &dv);
+        for i in 0..n {
+            if c_now[i] {
+                assert_eq!(dv[i], prescribed[i], "row {i} lost its prescribed value");
+            }
+            assert!((product[i] - exact[i]).length() <= 1e-12 * (1.0 + exact[i].length()));
+        }
+        let mut small = vec![DVec3::ZERO; n - 1];
+        let a_small = spd_with(n - 1, 12);
+        assert_eq!(
+            ws.apply(&a_small, &b[..n - 1], &c_now[..n - 1], &mut small),
+            0
+        );
     }
 
     /// Without a recorded solution the free rows start at zero; a non-finite solution is not

@@ -14,7 +14,9 @@
 //! and a block is always a sum of symmetric products (`(√α·n)(√α·n)ᵀ`, `(r·g_a)(r·g_b)ᵀ`), so
 //! its values are bit-identical in all its rows. Each row adds its edges (by edge id), then its
 //! tets (by tet id), so blocks `(i, j)` and `(j, i)` sum the same contributions in the same
-//! order, and the matrix is exactly symmetric. Nothing depends on the number of threads, and
+//! order, and the free–free part of the matrix is exactly symmetric (a constrained row holds
+//! only its mass block, while free rows keep their blocks into constrained columns; no solver
+//! reads the constrained rows). Nothing depends on the number of threads, and
 //! nothing is allocated after [`Assembly::new`]. Rows of constrained vertices (prescribed `Δv`,
 //! read by no solver) get only their mass block and a zero right-hand side.
 
@@ -67,7 +69,8 @@ struct RowTet {
     corner: u32,
 }
 
-/// What the rows need of a tet, computed once per step: its volume gradients scaled by
+/// What the rows need of a tet, computed once per step (its `K·v` factor sums all four
+/// corners: every tet vertex is a DOF, as `SkinBody` makes the DOFs the active tets' vertices): its volume gradients scaled by
 /// `r = √(−(h² + h·ζ)·s)` (`s = −k/V₀²`), so its blocks are `(r·g_a)(r·g_b)ᵀ` (the same
 /// products in both rows of a pair: exact transposes), and the factors of `r·g_a` that give its
 /// force and its `K·v` term.

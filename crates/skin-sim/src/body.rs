@@ -754,9 +754,16 @@ mod tests {
                 continue;
             }
             free += 1;
+            // relative to the row's own largest block (rows differ in scale by layer and mass)
+            let row_scale = (lo..hi)
+                .map(|s| max_abs(&sys.matrix.blocks[s]))
+                .fold(0.0, f64::max);
             for s in lo..hi {
                 let d = max_abs(&(body.system.matrix.blocks[s] - sys.matrix.blocks[s]));
-                assert!(d <= 1e-12 * scale, "row {l} slot {s}: {d:e} of {scale:e}");
+                assert!(
+                    d <= 1e-12 * row_scale,
+                    "row {l} slot {s}: {d:e} of {row_scale:e}"
+                );
             }
             let d = (body.system.rhs[l] - sys.rhs[l]).length();
             assert!(d <= 1e-12 * rscale, "rhs {l}: {d:e} of {rscale:e}");
