@@ -819,7 +819,7 @@ impl Cloth {
         let (x, v) = (&self.x, &self.v);
         for (i, fi) in f.iter_mut().enumerate() {
             let (a, b) = self.pattern.row_range(i);
-            let mut fb = self.wings.force(i, x) + bd * self.wings.force(i, v);
+            let mut fb = self.wings.force(i, x, v, bd);
             for slot in a..b {
                 let j = self.pattern.col(slot) as usize;
                 fb += self.bend_l[slot] * (x[j] + bd * v[j]);
@@ -1057,7 +1057,7 @@ impl Cloth {
                         f += k * (x[j] + h * v[j]) + d * v[j];
                     }
                     // The exact bending force: what lumping took out of `bend_l`.
-                    f += inv_s2 * (wings.force(i, x) + bd * wings.force(i, v));
+                    f += inv_s2 * wings.force(i, x, v, bd);
                     *r = acc + h * f;
                 });
         }
@@ -1150,12 +1150,14 @@ impl WingCouplings {
         }
     }
 
-    /// `((L − L̃)·y)_p` at scale 1: the exact minus the lumped bending matrix applied to `y`.
-    fn force(&self, p: usize, y: &[DVec3]) -> DVec3 {
+    /// `((L − L̃)·(x + bd·v))_p` at scale 1: the exact minus the lumped bending matrix applied
+    /// to the positions and, scaled by the relative bending damping `bd`, the velocities.
+    fn force(&self, p: usize, x: &[DVec3], v: &[DVec3], bd: f64) -> DVec3 {
         let (a, b) = (self.ptr[p] as usize, self.ptr[p + 1] as usize);
         let mut f = DVec3::ZERO;
         for (&q, &l) in self.partner[a..b].iter().zip(&self.l[a..b]) {
-            f += l.abs() * y[p] + l * y[q as usize];
+            let q = q as usize;
+            f += l.abs() * (x[p] + bd * v[p]) + l * (x[q] + bd * v[q]);
         }
         f
     }
@@ -1310,7 +1312,7 @@ mod tests {
             let f: DVec3 = (a..b)
                 .map(|s| cloth.bend_l[s] * cloth.x[cloth.pattern.col(s) as usize])
                 .sum::<DVec3>()
-                + cloth.wings.force(i, &cloth.x);
+                + cloth.wings.force(i, &cloth.x, &cloth.v, 0.0);
             assert!(
                 (f - f_el[i]).length() <= 1e-12 + 1e-9 * f_el[i].length(),
                 "{i}: {f} {}",

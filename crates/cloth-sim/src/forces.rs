@@ -179,6 +179,38 @@ fn add_condition(
     }
 }
 
+/// A triangle's rest data at pattern scale `s` and its deformation `w_u`, `w_v` at `x`: what
+/// [`membrane`], [`membrane_force`] and [`membrane_step`] all start from.
+struct Scaled {
+    area: f64,
+    al: [f64; 3],
+    be: [f64; 3],
+    wu: DVec3,
+    wv: DVec3,
+}
+
+impl Scaled {
+    #[inline]
+    fn new(rest: &TriangleRest, s: f64, x: &[DVec3; 3]) -> Self {
+        let inv = 1.0 / s;
+        let al = rest.alpha.map(|a| a * inv);
+        let be = rest.beta.map(|b| b * inv);
+        Self {
+            area: rest.area * s * s,
+            al,
+            be,
+            wu: al[0] * x[0] + al[1] * x[1] + al[2] * x[2],
+            wv: be[0] * x[0] + be[1] * x[1] + be[2] * x[2],
+        }
+    }
+}
+
+/// The shear condition's gradient `∂(w_u·w_v)/∂xᵢ = αᵢ·w_v + βᵢ·w_u`.
+#[inline]
+fn shear_gradient(al: &[f64; 3], be: &[f64; 3], wu: DVec3, wv: DVec3) -> [DVec3; 3] {
+    [0, 1, 2].map(|i| al[i] * wv + be[i] * wu)
+}
+
 /// Stretch (warp and weft) and shear of one triangle at pattern scale `s`.
 #[must_use]
 pub fn membrane(
@@ -190,12 +222,13 @@ pub fn membrane(
     jac: Jacobian,
 ) -> ElementEval<3> {
     let mut out = ElementEval::<3>::ZERO;
-    let inv = 1.0 / s;
-    let area = rest.area * s * s;
-    let al = rest.alpha.map(|a| a * inv);
-    let be = rest.beta.map(|b| b * inv);
-    let wu = al[0] * x[0] + al[1] * x[1] + al[2] * x[2];
-    let wv = be[0] * x[0] + be[1] * x[1] + be[2] * x[2];
+    let Scaled {
+        area,
+        al,
+        be,
+        wu,
+        wv,
+    } = Scaled::new(rest, s, x);
     for (w, co, k, kd) in [(wu, &al, m.k_weft, m.d_weft), (wv, &be, m.k_warp, m.d_warp)] {
         let len = w.length();
         if len <= 1e-300 {
@@ -221,11 +254,7 @@ pub fn membrane(
         );
     }
     let c = wu.dot(wv);
-    let g = [
-        al[0] * wv + be[0] * wu,
-        al[1] * wv + be[1] * wu,
-        al[2] * wv + be[2] * wu,
-    ];
+    let g = shear_gradient(&al, &be, wu, wv);
     add_condition(
         &mut out,
         m.k_shear * area,
@@ -249,12 +278,13 @@ pub fn membrane_force(
     x: &[DVec3; 3],
     v: &[DVec3; 3],
 ) -> [DVec3; 3] {
-    let inv = 1.0 / s;
-    let area = rest.area * s * s;
-    let al = rest.alpha.map(|a| a * inv);
-    let be = rest.beta.map(|b| b * inv);
-    let wu = al[0] * x[0] + al[1] * x[1] + al[2] * x[2];
-    let wv = be[0] * x[0] + be[1] * x[1] + be[2] * x[2];
+    let Scaled {
+        area,
+        al,
+        be,
+        wu,
+        wv,
+    } = Scaled::new(rest, s, x);
     let mut f = [DVec3::ZERO; 3];
     for (w, co, k, kd) in [(wu, &al, m.k_weft, m.d_weft), (wv, &be, m.k_warp, m.d_warp)] {
         let len = w.length();
@@ -268,11 +298,7 @@ pub fn membrane_force(
             f[i] -= (co[i] * sf) * n;
         }
     }
-    let g = [
-        al[0] * wv + be[0] * wu,
-        al[1] * wv + be[1] * wu,
-        al[2] * wv + be[2] * wu,
-    ];
+    let g = shear_gradient(&al, &be, wu, wv);
     let cdot = g[0].dot(v[0]) + g[1].dot(v[1]) + g[2].dot(v[2]);
     let sf = area * (m.k_shear * wu.dot(wv) + m.d_shear * cdot);
     for i in 0..3 {
@@ -298,12 +324,13 @@ pub fn membrane_step(
     v: &[DVec3; 3],
     h: f64,
 ) -> ([DVec3; 3], [DMat3; 9]) {
-    let inv = 1.0 / s;
-    let area = rest.area * s * s;
-    let al = rest.alpha.map(|a| a * inv);
-    let be = rest.beta.map(|b| b * inv);
-    let wu = al[0] * x[0] + al[1] * x[1] + al[2] * x[2];
-    let wv = be[0] * x[0] + be[1] * x[1] + be[2] * x[2];
+    let Scaled {
+        area,
+        al,
+        be,
+        wu,
+        wv,
+    } = Scaled::new(rest, s, x);
     let h2 = h * h;
     let mut rhs = [DVec3::ZERO; 3];
     // Per stretch condition: blocks αᵢαⱼ·S, rhs h·fᵢ + h²·αᵢ·(K·ẇ).
@@ -336,11 +363,7 @@ pub fn membrane_step(
     }
     // Shear (Gauss–Newton): gᵢ = αᵢ·w_v + βᵢ·w_u, blocks (h²k + h·k_d)·gᵢgⱼᵀ.
     let c = wu.dot(wv);
-    let g = [
-        al[0] * wv + be[0] * wu,
-        al[1] * wv + be[1] * wu,
-        al[2] * wv + be[2] * wu,
-    ];
+    let g = shear_gradient(&al, &be, wu, wv);
     let (k, kd) = (m.k_shear * area, m.d_shear * area);
     let cdot = g[0].dot(v[0]) + g[1].dot(v[1]) + g[2].dot(v[2]);
     let sf = h * (k * c + kd * cdot) + h2 * k * cdot;

@@ -348,30 +348,52 @@ fn outer(n: DVec3) -> DMat3 {
 mod tests {
     use super::*;
 
+    /// Every CG preconditioner path.
+    const PRECONDITIONERS: [Preconditioner; 3] = [
+        Preconditioner::BlockJacobi,
+        Preconditioner::BlockSsor(1.4),
+        Preconditioner::BlockSsorBisected(1.4),
+    ];
+
+    /// The warm-start tests' system: a 2,500-row SPD strip (large enough for the parallel
+    /// paths) with every 19th row constrained, on preconditioner `pre`.
+    fn strip_system(pre: Preconditioner) -> (ImplicitSystem, Vec<bool>) {
+        let n = 2500;
+        let a = crate::solve::tests::spd_with(n, 30);
+        let mut sys = ImplicitSystem::new(a.pattern.clone());
+        sys.matrix = a;
+        sys.set_preconditioner(pre);
+        (sys, (0..n).map(|i| i % 19 == 0).collect())
+    }
+
+    /// `‖b − A·x‖ / ‖b‖` over the free rows.
+    fn free_relative_residual(sys: &ImplicitSystem, x: &[DVec3], c: &[bool]) -> f64 {
+        let mut y = vec![DVec3::ZERO; x.len()];
+        sys.matrix.mul_vec(x, &mut y);
+        let (mut r2, mut b2) = (0.0, 0.0);
+        for i in (0..x.len()).filter(|&i| !c[i]) {
+            r2 += (sys.rhs[i] - y[i]).length_squared();
+            b2 += sys.rhs[i].length_squared();
+        }
+        (r2 / b2).sqrt()
+    }
+
     /// A product handed over for a solve that returns early (zero right-hand side) is not
     /// left for the next solve: a plain solve from another start afterwards still converges
     /// to the true solution, on every preconditioner path.
     #[test]
     fn a_handed_over_product_never_goes_stale() {
-        let n = 2500;
-        let a = crate::solve::tests::spd_with(n, 30);
-        let c: Vec<bool> = (0..n).map(|i| i % 19 == 0).collect();
         let settings = LinearSolver::Cg(CgSettings {
             tolerance: 1e-10,
             max_iterations: 3000,
             absolute_tolerance: 0.0,
         });
-        let b: Vec<DVec3> = (0..n)
-            .map(|i| DVec3::new((i % 7) as f64, 1.0, -0.5))
-            .collect();
-        for pre in [
-            Preconditioner::BlockJacobi,
-            Preconditioner::BlockSsor(1.4),
-            Preconditioner::BlockSsorBisected(1.4),
-        ] {
-            let mut sys = ImplicitSystem::new(a.pattern.clone());
-            sys.matrix = a.clone();
-            sys.set_preconditioner(pre);
+        for pre in PRECONDITIONERS {
+            let (mut sys, c) = strip_system(pre);
+            let n = c.len();
+            let b: Vec<DVec3> = (0..n)
+                .map(|i| DVec3::new((i % 7) as f64, 1.0, -0.5))
+                .collect();
             let mut dv = vec![DVec3::ZERO; n];
             for _ in 0..2 {
                 sys.rhs = b.clone();
@@ -382,21 +404,11 @@ mod tests {
             let mut zero = vec![DVec3::ZERO; n];
             sys.solve_warm_started(&settings, &c, &mut zero)
                 .expect("zero rhs");
-            sys.rhs = b.clone();
+            sys.rhs = b;
             let mut x = vec![DVec3::splat(0.3); n];
             sys.solve(&settings, &c, &mut x).expect("plain");
-            let mut y = vec![DVec3::ZERO; n];
-            sys.matrix.mul_vec(&x, &mut y);
-            let (mut r2, mut b2) = (0.0, 0.0);
-            for i in (0..n).filter(|&i| !c[i]) {
-                r2 += (b[i] - y[i]).length_squared();
-                b2 += b[i].length_squared();
-            }
-            assert!(
-                r2.sqrt() <= 1e-6 * b2.sqrt(),
-                "{pre:?}: {}",
-                (r2 / b2).sqrt()
-            );
+            let r = free_relative_residual(&sys, &x, &c);
+            assert!(r <= 1e-6, "{pre:?}: {r}");
         }
     }
 
@@ -406,32 +418,23 @@ mod tests {
     /// starting from the last solution.
     #[test]
     fn warm_started_solves_follow_an_alternating_sequence() {
-        let n = 2500;
-        let a = crate::solve::tests::spd_with(n, 30);
-        let c: Vec<bool> = (0..n).map(|i| i % 19 == 0).collect();
         let settings = LinearSolver::Cg(CgSettings {
             tolerance: 1e-8,
             max_iterations: 2000,
             absolute_tolerance: 0.0,
         });
-        let base: Vec<DVec3> = (0..n)
-            .map(|i| DVec3::new((i % 7) as f64 - 3.0, 1.0, ((i * 5) % 11) as f64 * 0.1))
-            .collect();
-        let other: Vec<DVec3> = (0..n)
-            .map(|i| DVec3::new(0.5, ((i * 3) % 13) as f64 * 0.2 - 1.0, (i % 4) as f64))
-            .collect();
-        for pre in [
-            Preconditioner::BlockJacobi,
-            Preconditioner::BlockSsor(1.4),
-            Preconditioner::BlockSsorBisected(1.4),
-        ] {
-            let mut sys = ImplicitSystem::new(a.pattern.clone());
-            sys.matrix = a.clone();
-            sys.set_preconditioner(pre);
+        for pre in PRECONDITIONERS {
+            let (mut sys, c) = strip_system(pre);
+            let n = c.len();
+            let base: Vec<DVec3> = (0..n)
+                .map(|i| DVec3::new((i % 7) as f64 - 3.0, 1.0, ((i * 5) % 11) as f64 * 0.1))
+                .collect();
+            let other: Vec<DVec3> = (0..n)
+                .map(|i| DVec3::new(0.5, ((i * 3) % 13) as f64 * 0.2 - 1.0, (i % 4) as f64))
+                .collect();
             let (mut warm_it, mut last_it) = (0, 0);
             let mut dv_warm = vec![DVec3::ZERO; n];
             let mut dv_last = vec![DVec3::ZERO; n];
-            let mut y = vec![DVec3::ZERO; n];
             for step in 0..8 {
                 // solutions sign·x₁ + 0.3·step·x₂: two directions, both in every later span
                 let sign = if step % 2 == 0 { 1.0 } else { -1.0 };
@@ -445,16 +448,8 @@ mod tests {
                     warm_it += w.iterations;
                     last_it += l.iterations;
                 }
-                sys.matrix.mul_vec(&dv_warm, &mut y);
-                let (mut r2, mut b2) = (0.0, 0.0);
-                for i in (0..n).filter(|&i| !c[i]) {
-                    r2 += (sys.rhs[i] - y[i]).length_squared();
-                    b2 += sys.rhs[i].length_squared();
-                }
-                assert!(
-                    r2.sqrt() <= 1e-5 * b2.sqrt(),
-                    "{pre:?} step {step}: residual"
-                );
+                let r = free_relative_residual(&sys, &dv_warm, &c);
+                assert!(r <= 1e-5, "{pre:?} step {step}: residual {r}");
             }
             assert!(
                 2 * warm_it < last_it,

@@ -935,6 +935,16 @@ pub(crate) mod tests {
         );
     }
 
+    /// A seeded generator of uniform numbers in `[−0.5, 0.5)` (64-bit LCG) for the tests.
+    pub(crate) fn uniform(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        }
+    }
+
     /// A random SPD block matrix coupling `i` to `i + 1` and `i + stride` (a strip of width
     /// `stride`; large enough `n` exercises the parallel vector kernels).
     pub(crate) fn spd_with(n: usize, stride: usize) -> BlockMatrix {
@@ -945,13 +955,7 @@ pub(crate) mod tests {
             .collect();
         let p = Arc::new(BlockPattern::symmetric(n, edges.iter().copied()));
         let mut a = BlockMatrix::zeros(p.clone());
-        let mut seed = 12345u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
+        let mut rnd = uniform(12345);
         // A = Σ_edges Bᵀ B style: add k·[I −I; −I I] with random symmetric PSD k, plus diag.
         for &(ii, jj) in &edges {
             let g = DMat3::from_cols_array(&std::array::from_fn(|_| rnd()));

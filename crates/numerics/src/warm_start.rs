@@ -200,7 +200,7 @@ impl SubspaceWarmStart {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::solve::tests::spd_with;
+    use crate::solve::tests::{spd_with, uniform};
 
     /// `Σ aᵢ·bᵢ` over the free rows, in row order.
     fn dot(a: &[DVec3], b: &[DVec3], constrained: &[bool]) -> f64 {
@@ -214,13 +214,7 @@ mod tests {
     }
 
     fn vector(n: usize, seed: u64) -> Vec<DVec3> {
-        let mut s = seed;
-        let mut rnd = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
+        let mut rnd = uniform(seed);
         (0..n).map(|_| DVec3::new(rnd(), rnd(), rnd())).collect()
     }
 
