@@ -6,46 +6,17 @@
 //!
 //! `cargo bench --bench skin_step -- --warm-up-time 1 --measurement-time 3`
 
+#[path = "common/skin_arm.rs"]
+mod skin_arm;
+
 use criterion::{Criterion, criterion_group, criterion_main};
-use glam::DVec3;
-use skin_sim::layers::TubeParams;
-use skin_sim::{SkinBody, TetLayerBuilder, TissueMaterial};
+use skin_arm::{body, cases, squeeze};
 use snug_numerics::implicit::LinearSolver;
 use snug_numerics::solve::Preconditioner;
 use std::hint::black_box;
 
-fn body(params: TubeParams) -> SkinBody {
-    let mesh = TetLayerBuilder::new(params.targets().expect("tube"))
-        .build()
-        .expect("mesh");
-    SkinBody::new(mesh, TissueMaterial::default()).expect("body")
-}
-
-/// Pushes the skin vertices within 2 cm of height `y` towards the tube's axis.
-fn squeeze(body: &mut SkinBody, ids: &[u32], y: f64) {
-    for &i in ids {
-        let p = body.x[i as usize];
-        if (p.y - y).abs() < 0.02 {
-            body.external_force[i as usize] = -0.5 * DVec3::new(p.x, 0.0, p.z).normalize_or_zero();
-        }
-    }
-}
-
 fn bench(c: &mut Criterion) {
-    let cases = [
-        ("bracelet_arm", TubeParams::default(), 0.15),
-        (
-            "torso",
-            TubeParams {
-                skin_semi_axes: [0.15, 0.11],
-                length: 0.5,
-                ..TubeParams::default()
-            }
-            .with_tet_target(40_722),
-            0.25,
-        ),
-    ];
-    for (name, params, y) in cases {
+    for (name, params, y) in cases() {
         for tag in ["", "_ssor_serial", "_cholesky"] {
             let mut b = body(params.clone());
             match tag {

@@ -43,6 +43,8 @@ pub struct Report {
     pub wall_seconds: f64,
     pub steps_per_second: f64,
     pub phase_seconds: Phases,
+    /// The phases' parts (skin forces + integrator, cloth step, DPH refit, exchange).
+    pub phase_detail_seconds: PhaseDetail,
     pub volume: VolumeReport,
     pub contact: ContactReport,
     pub garment: GarmentReport,
@@ -79,6 +81,19 @@ pub struct Phases {
     pub forces_integrator: f64,
     pub geometric_constraints: f64,
     pub collision: f64,
+}
+
+/// Parts of [`Phases`]: `forces_integrator` is the skin's global volume, assembly, solve
+/// (and its integration) plus the cloth step; `collision` is the refit plus the exchange. The
+/// skin and the cloth step at the same time on their own threads.
+#[derive(Clone, Debug, Serialize, Default)]
+pub struct PhaseDetail {
+    pub skin_global_volume: f64,
+    pub skin_assembly: f64,
+    pub skin_solve: f64,
+    pub cloth_step: f64,
+    pub dph_refit: f64,
+    pub exchange: f64,
 }
 
 #[derive(Clone, Debug, Serialize, Default)]
@@ -710,6 +725,13 @@ pub fn run(
         report.phase_seconds.forces_integrator += st.forces_integrator_seconds;
         report.phase_seconds.geometric_constraints += st.geometric_constraint_seconds;
         report.phase_seconds.collision += st.collision_seconds;
+        let d = &mut report.phase_detail_seconds;
+        d.skin_global_volume += st.skin_global_volume_seconds;
+        d.skin_assembly += st.skin_assembly_seconds;
+        d.skin_solve += st.skin_solve_seconds;
+        d.cloth_step += st.cloth_seconds;
+        d.dph_refit += st.refit_seconds;
+        d.exchange += st.exchange_seconds;
         solver_iterations += st.skin_solver_iterations;
         solver_steps += 1;
         report.contact.max_penetration_any_step_m = report

@@ -53,6 +53,32 @@ fn bracelet_runs_and_writes_outputs() {
     }
     assert_eq!(rep["tets"], 15360);
     assert_eq!(rep["steps"], 60);
+    // the phases' parts: each positive, and no more than the phase they are part of
+    let (phase, detail) = (&rep["phase_seconds"], &rep["phase_detail_seconds"]);
+    let secs = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+    let skin: f64 = ["skin_global_volume", "skin_assembly", "skin_solve"]
+        .iter()
+        .map(|k| secs(detail, k))
+        .sum();
+    let collision = secs(detail, "dph_refit") + secs(detail, "exchange");
+    for k in [
+        "skin_global_volume",
+        "skin_assembly",
+        "skin_solve",
+        "cloth_step",
+        "dph_refit",
+        "exchange",
+    ] {
+        assert!(secs(detail, k) > 0.0, "phase_detail_seconds.{k}: {detail}");
+    }
+    assert!(
+        skin <= secs(phase, "forces_integrator"),
+        "{detail} vs {phase}"
+    );
+    assert!(
+        (collision - secs(phase, "collision")).abs() <= 1e-9 * secs(phase, "collision").max(1.0),
+        "{detail} vs {phase}"
+    );
     let thickness = rep["contact"]["cloth_thickness_m"]
         .as_f64()
         .expect("thickness");

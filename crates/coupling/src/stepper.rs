@@ -132,6 +132,18 @@ pub struct CoupledStepStats {
     pub skin_volume: f64,
     /// CG iterations of this step's skin solve (0 for Cholesky).
     pub skin_solver_iterations: usize,
+    /// Of `forces_integrator_seconds`: the skin's whole-object volume force.
+    pub skin_global_volume_seconds: f64,
+    /// Of `forces_integrator_seconds`: the skin's system assembly.
+    pub skin_assembly_seconds: f64,
+    /// Of `forces_integrator_seconds`: the skin's linear solve.
+    pub skin_solve_seconds: f64,
+    /// Of `forces_integrator_seconds`: the cloth step (on its own thread, beside the skin's).
+    pub cloth_seconds: f64,
+    /// Of `collision_seconds`: the DPH refit (skin thread, after its step).
+    pub refit_seconds: f64,
+    /// Of `collision_seconds`: the exchange (cloth thread, after both steps).
+    pub exchange_seconds: f64,
 }
 
 enum SkinCmd {
@@ -330,7 +342,11 @@ impl CoupledStepper {
                 out.forces_integrator_seconds += stats.forces_integrator_seconds;
                 out.geometric_constraint_seconds += stats.geometric_constraint_seconds;
                 out.skin_solver_iterations = stats.solver_iterations;
+                out.skin_global_volume_seconds = stats.global_volume_seconds;
+                out.skin_assembly_seconds = stats.assembly_seconds;
+                out.skin_solve_seconds = stats.solve_seconds;
                 out.collision_seconds += refit_seconds;
+                out.refit_seconds = refit_seconds;
                 out.skin_volume = volume;
                 (dph, surface)
             }
@@ -342,7 +358,10 @@ impl CoupledStepper {
             .recv()
             .map_err(|_| CouplingError::Thread("cloth"))?
         {
-            ClothReply::Stepped(s) => out.forces_integrator_seconds += s,
+            ClothReply::Stepped(s) => {
+                out.forces_integrator_seconds += s;
+                out.cloth_seconds = s;
+            }
             ClothReply::Failed(e) => return Err(e),
             _ => return Err(CouplingError::Thread("cloth")),
         }
@@ -362,6 +381,7 @@ impl CoupledStepper {
                 seconds,
             } => {
                 out.collision_seconds += seconds;
+                out.exchange_seconds = seconds;
                 out.contacts = stats.contacts;
                 out.max_penetration = penetration;
                 out.max_depth_before = stats.max_depth_before;

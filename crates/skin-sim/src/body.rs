@@ -21,6 +21,12 @@ use std::time::Instant;
 pub struct SkinStepStats {
     /// Seconds in force evaluation, assembly and the linear solve.
     pub forces_integrator_seconds: f64,
+    /// Of `forces_integrator_seconds`: the whole-object volume force and its bulge weights.
+    pub global_volume_seconds: f64,
+    /// Of `forces_integrator_seconds`: assembling the implicit system.
+    pub assembly_seconds: f64,
+    /// Of `forces_integrator_seconds`: the linear solve (with the CG warm start).
+    pub solve_seconds: f64,
     /// Seconds in the geometric volume constraint.
     pub geometric_constraint_seconds: f64,
     /// CG iterations (0 for Cholesky).
@@ -529,7 +535,10 @@ impl SkinBody {
         let t0 = Instant::now();
         let mut stats = SkinStepStats::default();
         self.global_volume_forces(h);
+        stats.global_volume_seconds = t0.elapsed().as_secs_f64();
         self.assemble(h);
+        let t_solve = Instant::now();
+        stats.assembly_seconds = (t_solve - t0).as_secs_f64() - stats.global_volume_seconds;
         // prescribed Δv of constrained rows
         let nv = self.mesh.surface_vertices;
         for (l, &gi) in self.dofs.iter().enumerate() {
@@ -547,6 +556,7 @@ impl SkinBody {
             .system
             .solve_warm_started(&self.solver, &self.constrained, &mut self.dv)?;
         stats.solver_iterations = info.iterations;
+        stats.solve_seconds = t_solve.elapsed().as_secs_f64();
         for (l, &gi) in self.dofs.iter().enumerate() {
             let gi = gi as usize;
             self.v[gi] += self.dv[l];

@@ -1,0 +1,54 @@
+//! Times the phases of `SkinBody::step` on the skin bench's squeezed arm or torso
+//! (`benches/skin_step.rs`), for profiling and for before/after comparisons on a noisy
+//! machine (minima and medians over many steps): `cargo run --release -p skin-sim --example
+//! step_profile -- [arm|torso] [STEPS]` (defaults: arm, 300 steps).
+
+#[path = "../../../benches/common/skin_arm.rs"]
+mod skin_arm;
+use skin_arm::{body, cases, squeeze};
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let which = usize::from(args.get(1).map(String::as_str) == Some("torso"));
+    let steps: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(300);
+    let (name, params, y) = cases()[which].clone();
+    let mut b = body(params);
+    let ids = b.skin_vertex_ids();
+    let mut phases: [Vec<f64>; 6] = Default::default();
+    let mut its = 0;
+    for _ in 0..steps.max(1) {
+        squeeze(&mut b, &ids, y);
+        let s = b.step(1.0 / 60.0).expect("step");
+        let fi = s.forces_integrator_seconds;
+        let rest = fi - s.global_volume_seconds - s.assembly_seconds - s.solve_seconds;
+        let t = [
+            s.global_volume_seconds,
+            s.assembly_seconds,
+            s.solve_seconds,
+            rest,
+            s.geometric_constraint_seconds,
+            fi + s.geometric_constraint_seconds,
+        ];
+        for (p, t) in phases.iter_mut().zip(t) {
+            p.push(t * 1e3);
+        }
+        its += s.solver_iterations;
+    }
+    println!(
+        "{name}, {} tets, {steps} steps, mean {:.1} CG iterations; ms per step, min / median:",
+        b.mesh.tets.len(),
+        its as f64 / steps as f64
+    );
+    let labels = [
+        "whole-object volume",
+        "assembly",
+        "solve",
+        "integration",
+        "geometric constraint",
+        "step",
+    ];
+    for (label, mut p) in labels.into_iter().zip(phases) {
+        p.sort_by(f64::total_cmp);
+        println!("  {label:<22} {:.3} / {:.3}", p[0], p[p.len() / 2]);
+    }
+}
