@@ -983,16 +983,25 @@ impl Cloth {
         // 1. Per-triangle kernels, in parallel, into per-element buffers.
         {
             let (x, v) = (&self.x, &self.v);
-            self.tri_rhs
-                .par_iter_mut()
-                .zip(self.tri_blocks.par_iter_mut())
-                .zip(self.rest.par_iter().zip(self.triangles.par_iter()))
-                .with_min_len(TRI_CHUNK)
-                .for_each(|((rhs, blocks), (rest, t))| {
-                    let xs = t.map(|i| x[i as usize]);
-                    let vs = t.map(|i| v[i as usize]);
-                    (*rhs, *blocks) = forces::membrane_step(rest, &mem, s, &xs, &vs, h);
-                });
+            let kernel = |((rhs, blocks), (rest, t)): ((&mut _, &mut _), (&_, &[u32; 3]))| {
+                let xs = t.map(|i| x[i as usize]);
+                let vs = t.map(|i| v[i as usize]);
+                (*rhs, *blocks) = forces::membrane_step(rest, &mem, s, &xs, &vs, h);
+            };
+            if self.triangles.len() >= 2 * TRI_CHUNK {
+                self.tri_rhs
+                    .par_iter_mut()
+                    .zip(self.tri_blocks.par_iter_mut())
+                    .zip(self.rest.par_iter().zip(self.triangles.par_iter()))
+                    .with_min_len(TRI_CHUNK)
+                    .for_each(kernel);
+            } else {
+                self.tri_rhs
+                    .iter_mut()
+                    .zip(self.tri_blocks.iter_mut())
+                    .zip(self.rest.iter().zip(self.triangles.iter()))
+                    .for_each(kernel);
+            }
         }
         // 2. Deterministic gather into the system (each output summed by one task in a fixed
         //    order), plus the linear forces (bending, seams, drag) and gravity.
@@ -1012,24 +1021,28 @@ impl Cloth {
             let tb = self.tri_blocks.as_flattened();
             let (sp, ss) = (&self.slot_ptr, &self.slot_src);
             let (bl, sl, dl) = (&self.bend_l, &self.seam_l, &self.drag_l);
-            self.system
-                .matrix
-                .blocks
-                .par_iter_mut()
-                .enumerate()
-                .with_min_len(GATHER_CHUNK)
-                .for_each(|(slot, b)| {
-                    let mut acc = *b;
-                    for &src in &ss[sp[slot] as usize..sp[slot + 1] as usize] {
-                        acc += tb[src as usize];
-                    }
-                    let (k, d) = lin(slot, bl, sl, dl);
-                    let c = -(h * h * k + h * d);
-                    acc.x_axis.x += c;
-                    acc.y_axis.y += c;
-                    acc.z_axis.z += c;
-                    *b = acc;
-                });
+            let gather = |(slot, b): (usize, &mut DMat3)| {
+                let mut acc = *b;
+                for &src in &ss[sp[slot] as usize..sp[slot + 1] as usize] {
+                    acc += tb[src as usize];
+                }
+                let (k, d) = lin(slot, bl, sl, dl);
+                let c = -(h * h * k + h * d);
+                acc.x_axis.x += c;
+                acc.y_axis.y += c;
+                acc.z_axis.z += c;
+                *b = acc;
+            };
+            let blocks = &mut self.system.matrix.blocks;
+            if blocks.len() >= 2 * GATHER_CHUNK {
+                blocks
+                    .par_iter_mut()
+                    .enumerate()
+                    .with_min_len(GATHER_CHUNK)
+                    .for_each(gather);
+            } else {
+                blocks.iter_mut().enumerate().for_each(gather);
+            }
         }
         {
             let tr = self.tri_rhs.as_flattened();
@@ -1039,27 +1052,31 @@ impl Cloth {
             let pat = &*self.pattern;
             let wings = &self.wings;
             let g = self.params.gravity;
-            self.system
-                .rhs
-                .par_iter_mut()
-                .enumerate()
-                .with_min_len(GATHER_CHUNK)
-                .for_each(|(i, r)| {
-                    let mut acc = DVec3::ZERO;
-                    for &src in &vs[vp[i] as usize..vp[i + 1] as usize] {
-                        acc += tr[src as usize];
-                    }
-                    let mut f = m[i] * g;
-                    let (a, b) = pat.row_range(i);
-                    for slot in a..b {
-                        let j = pat.col(slot) as usize;
-                        let (k, d) = lin(slot, bl, sl, dl);
-                        f += k * (x[j] + h * v[j]) + d * v[j];
-                    }
-                    // The exact bending force: what lumping took out of `bend_l`.
-                    f += inv_s2 * wings.force(i, x, v, bd);
-                    *r = acc + h * f;
-                });
+            let row = |(i, r): (usize, &mut DVec3)| {
+                let mut acc = DVec3::ZERO;
+                for &src in &vs[vp[i] as usize..vp[i + 1] as usize] {
+                    acc += tr[src as usize];
+                }
+                let mut f = m[i] * g;
+                let (a, b) = pat.row_range(i);
+                for slot in a..b {
+                    let j = pat.col(slot) as usize;
+                    let (k, d) = lin(slot, bl, sl, dl);
+                    f += k * (x[j] + h * v[j]) + d * v[j];
+                }
+                // The exact bending force: what lumping took out of `bend_l`.
+                f += inv_s2 * wings.force(i, x, v, bd);
+                *r = acc + h * f;
+            };
+            let rhs = &mut self.system.rhs;
+            if rhs.len() >= 2 * GATHER_CHUNK {
+                rhs.par_iter_mut()
+                    .enumerate()
+                    .with_min_len(GATHER_CHUNK)
+                    .for_each(row);
+            } else {
+                rhs.iter_mut().enumerate().for_each(row);
+            }
         }
         // 3. Constrained rows: Δv = (p(t+h) − x)/h − v. Free rows keep the last Δv (warm start).
         for i in 0..self.x.len() {
