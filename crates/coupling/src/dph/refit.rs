@@ -250,12 +250,22 @@ impl Dph {
         // running an edge the other way would compute the exact negations (−(b − a) is
         // exact, n + n' = n' + n), so the per-triangle planes are what they always were.
         let face_normals = &*face_normals;
-        for ((edge, dir), half) in edges
-            .iter()
-            .zip(edge_dir.iter_mut())
-            .zip(edge_half.iter_mut())
-        {
+        let edge_pass = |((edge, dir), half): ((&Edge, &mut DVec3), &mut DVec3)| {
             (*dir, *half) = edge_geometry(edge, positions, face_normals);
+        };
+        if triangles.len() >= PAR_MIN {
+            edges
+                .par_iter()
+                .zip(edge_dir.par_iter_mut())
+                .zip(edge_half.par_iter_mut())
+                .with_min_len(PAR_MIN / 2)
+                .for_each(edge_pass);
+        } else {
+            edges
+                .iter()
+                .zip(edge_dir.iter_mut())
+                .zip(edge_half.iter_mut())
+                .for_each(edge_pass);
         }
 
         // 3. Leaf planes and boxes (independent per leaf).
@@ -404,7 +414,7 @@ impl RefitMarks {
 
 /// Fewest triangles for which the refit passes run in parallel (and twice their smallest
 /// work item). Below it, rayon's fork/join costs more than the work.
-const PAR_MIN: usize = 8192;
+const PAR_MIN: usize = 2048;
 
 /// Sine and cosine of [`MAX_TILT_DEGREES`] (80°).
 const SIN_MAX: f64 = 0.984_807_753_012_208_f64;
