@@ -476,6 +476,19 @@ impl CoupledStepper {
     }
 }
 
+/// Runs `f` on a thread of rayon's pool, the calling engine thread waiting for it.
+///
+/// The skin and cloth threads each drive a step while the other does too. Run on the engine
+/// threads themselves, their parallel work would share two cores among four busy threads,
+/// and each fork–join of the skin's CG (two halves per iteration) would wait whenever the
+/// OS gave one of its halves' cores to the cloth. In the pool, the two engines' work shares
+/// the pool's threads: while one thread runs the cloth step, a join on the other runs both
+/// of its halves itself. Results do not depend on which thread runs what (both engines are
+/// thread-count independent).
+fn in_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    rayon::scope(|_| f())
+}
+
 fn skin_worker(
     mut body: SkinBody,
     ids: Vec<u32>,
@@ -501,10 +514,11 @@ fn skin_worker(
     while let Ok(cmd) = rx.recv() {
         match cmd {
             SkinCmd::Step(dt) => {
+                // In the pool (see `in_pool`).
                 let stats = if rigid {
                     Ok(skin_sim::SkinStepStats::default())
                 } else {
-                    body.step(dt)
+                    in_pool(|| body.step(dt))
                 };
                 let stats = match stats {
                     Ok(s) => s,
@@ -522,7 +536,7 @@ fn skin_worker(
                     return;
                 };
                 if !rigid {
-                    if let Err(e) = d.refit(&surf_x) {
+                    if let Err(e) = in_pool(|| d.refit(&surf_x)) {
                         let e = match e {
                             DphError::DegenerateTriangle { triangle } => {
                                 let t = body.skin_triangles()[triangle];
@@ -636,7 +650,7 @@ fn cloth_worker(
             ClothCmd::Step(dt) => {
                 let t0 = Instant::now();
                 cloth.set_contact_constraints(holds.drain(..));
-                if let Err(e) = cloth.step(dt) {
+                if let Err(e) = in_pool(|| cloth.step(dt)) {
                     let _ = tx.send(ClothReply::Failed(e.into()));
                     return;
                 }
@@ -656,56 +670,59 @@ fn cloth_worker(
                     friction: if fitting { 0.0 } else { params.friction },
                     ..params
                 };
-                let stats = exchange(
-                    &dph,
-                    &mut surface,
-                    ClothSide {
-                        x: &mut cloth.x,
-                        v: &mut cloth.v,
-                        inv_mass: &inv_mass,
-                        triangles: &triangles,
-                        load: &cloth_load,
-                        dt,
-                    },
-                    &step_params,
-                    &mut hits,
-                    &mut points,
-                );
-                let mut stats = stats;
-                let g = cloth.params().gravity;
-                cloth.internal_forces_into(&mut force);
-                for (f, m) in force.iter_mut().zip(&cloth.mass) {
-                    *f += *m * g;
-                }
-                vertex_normals_into(&cloth.x, &triangles, &mut cloth_normals);
-                cloth.triangle_strains_into(&mut strains);
-                cloth_normal_stiffness(&cloth, &triangles, &strains, &mut cloth_k);
-                contact_reactions(
-                    &mut stats,
-                    &force,
-                    &cloth_normals,
-                    &cloth_k,
-                    &inv_mass,
-                    &dph,
-                    &mut surface,
-                    &mut cloth_load,
-                );
-                let penetration = max_penetration(&dph, &cloth.x, &mut hits);
-                if params.contact_constraints {
-                    hold_pressing_vertices(
-                        HoldInputs {
-                            hits: &hits,
-                            force: &force,
+                let (stats, penetration) = in_pool(|| {
+                    let stats = exchange(
+                        &dph,
+                        &mut surface,
+                        ClothSide {
+                            x: &mut cloth.x,
+                            v: &mut cloth.v,
                             inv_mass: &inv_mass,
-                            cloth_v: &cloth.v,
-                            thickness: params.thickness,
+                            triangles: &triangles,
+                            load: &cloth_load,
                             dt,
                         },
-                        &dph,
-                        &surface.v,
-                        &mut holds,
+                        &step_params,
+                        &mut hits,
+                        &mut points,
                     );
-                }
+                    let mut stats = stats;
+                    let g = cloth.params().gravity;
+                    cloth.internal_forces_into(&mut force);
+                    for (f, m) in force.iter_mut().zip(&cloth.mass) {
+                        *f += *m * g;
+                    }
+                    vertex_normals_into(&cloth.x, &triangles, &mut cloth_normals);
+                    cloth.triangle_strains_into(&mut strains);
+                    cloth_normal_stiffness(&cloth, &triangles, &strains, &mut cloth_k);
+                    contact_reactions(
+                        &mut stats,
+                        &force,
+                        &cloth_normals,
+                        &cloth_k,
+                        &inv_mass,
+                        &dph,
+                        &mut surface,
+                        &mut cloth_load,
+                    );
+                    let penetration = max_penetration(&dph, &cloth.x, &mut hits);
+                    if params.contact_constraints {
+                        hold_pressing_vertices(
+                            HoldInputs {
+                                hits: &hits,
+                                force: &force,
+                                inv_mass: &inv_mass,
+                                cloth_v: &cloth.v,
+                                thickness: params.thickness,
+                                dt,
+                            },
+                            &dph,
+                            &surface.v,
+                            &mut holds,
+                        );
+                    }
+                    (stats, penetration)
+                });
                 let _ = tx.send(ClothReply::Exchanged {
                     dph,
                     surface,
