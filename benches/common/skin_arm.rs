@@ -1,5 +1,5 @@
 //! The skin bench's bodies and load, shared by `benches/skin_step.rs` and
-//! `crates/skin-sim/examples/step_profile.rs`.
+//! `crates/skin-sim/examples/step_phases.rs`.
 
 use glam::DVec3;
 use skin_sim::layers::TubeParams;

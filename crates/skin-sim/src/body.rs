@@ -2,11 +2,12 @@
 //! constraint, and what coupling needs (skin surface, velocity changes, external forces).
 
 use crate::assembly::{Assembly, EdgeSpring, RowInputs, TetSpring};
-use crate::constraint::{ProjectionStats, ProjectionWorkspace, project_volumes_with};
+use crate::constraint::ProjectionStats;
 use crate::error::SkinError;
 use crate::forces::tet_volume;
 use crate::layers::{TissueMesh, orient_positive};
 use crate::material::TissueMaterial;
+use crate::partition::{SplitWorkspace, TetPartition, project_volumes_split};
 use glam::{DMat3, DVec3};
 use snug_numerics::implicit::{ImplicitSystem, LinearSolver};
 use snug_numerics::solve::{CgSettings, Preconditioner};
@@ -94,7 +95,9 @@ pub struct SkinBody {
     /// Δv of the last step
     dv: Vec<DVec3>,
     dx: Vec<DVec3>,
-    projection: ProjectionWorkspace,
+    /// The tets' two-way split for the geometric constraint on two threads.
+    partition: TetPartition,
+    projection: SplitWorkspace,
     inner_target: Option<Vec<DVec3>>,
     time: f64,
     steps: u64,
@@ -266,6 +269,7 @@ impl SkinBody {
         let adj: Vec<u32> = nbrs.iter().map(|&(_, b)| b).collect();
         let x = mesh.positions.clone();
         let nd = dofs.len();
+        let partition = TetPartition::new(&mesh.tets, &mesh.positions, &inv_mass);
         Ok(Self {
             x,
             v: vec![DVec3::ZERO; n],
@@ -300,7 +304,8 @@ impl SkinBody {
             grad: vec![DVec3::ZERO; n],
             dv: vec![DVec3::ZERO; nd],
             dx: vec![DVec3::ZERO; n],
-            projection: ProjectionWorkspace::default(),
+            partition,
+            projection: SplitWorkspace::default(),
             inner_target: None,
             time: 0.0,
             steps: 0,
@@ -570,11 +575,11 @@ impl SkinBody {
         if !self.material.disable_volume_constraint {
             self.dx.fill(DVec3::ZERO);
             let r = self.material.volume_range;
-            stats.projection = project_volumes_with(
+            stats.projection = project_volumes_split(
                 &mut self.projection,
+                &self.partition,
                 &mut self.x,
                 &self.inv_mass,
-                &self.mesh.tets,
                 &self.tet_rest,
                 r.compression,
                 r.expansion,

@@ -214,6 +214,62 @@ fn smallest_root(a: [f64; 4], fallback: f64) -> f64 {
 /// Largest vertex move of one tet projection, in units of the tet's rest size ∛V₀.
 pub const MAX_MOVE_REST_SIZES: f64 = 8.0;
 
+/// One tet's projection: the moves of its four vertices.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct TetMove {
+    pub delta: [DVec3; 4],
+    /// The move was capped at [`MAX_MOVE_REST_SIZES`] · ∛V₀ (trust region).
+    pub capped: bool,
+}
+
+/// Checks one tet of volume `v` at `p` (inverse masses `w`) against `[(1−c)V₀, (1+e)V₀]`:
+/// `None` if inside (relative 1e-12), else `Some` of its projection onto the violated bound,
+/// or `Some(None)` if no λ exists (every vertex fixed, or a degenerate gradient).
+#[inline]
+pub(crate) fn project_tet(
+    p: &[DVec3; 4],
+    w: &[f64; 4],
+    v: f64,
+    rest: f64,
+    c: f64,
+    e: f64,
+    mode: LambdaSolve,
+) -> Option<Option<TetMove>> {
+    let (lo, hi) = ((1.0 - c) * rest, (1.0 + e) * rest);
+    let target = if v < lo * (1.0 - 1e-12) {
+        lo
+    } else if v > hi * (1.0 + 1e-12) {
+        hi
+    } else {
+        return None;
+    };
+    let g = tet_volume_gradient(p);
+    let Some(lambda) = solve_lambda_at(p, &g, v, w, target, mode) else {
+        return Some(None);
+    };
+    // Trust region: one projection moves no vertex by more than MAX_MOVE_REST_SIZES
+    // times the tet's rest size ∛V₀ (∛V₀ is about half a regular tet's edge, so the
+    // cap is about four edge lengths: enough to restore a tet inverted by 40 % in one go).
+    // Near a sliver the cubic's smallest root can still be metres away (a MakeHuman
+    // breast tet moved a vertex 0.37 m and the next step blew up); the capped move
+    // goes part of the way and later sweeps/steps finish.
+    let reach = (0..4).map(|k| w[k] * g[k].length()).fold(0.0, f64::max);
+    // reach·|λ| > cap ⇔ (reach·|λ|)³ > cap³: no cube root for the usual small move
+    let m = reach * lambda.abs();
+    let cap3 = MAX_MOVE_REST_SIZES.powi(3) * rest.abs();
+    let capped = reach > 0.0 && m * m * m > cap3;
+    let lambda = if capped {
+        let cap = MAX_MOVE_REST_SIZES * rest.abs().cbrt();
+        lambda.signum() * cap / reach
+    } else {
+        lambda
+    };
+    Some(Some(TetMove {
+        delta: std::array::from_fn(|k| lambda * w[k] * g[k]),
+        capped,
+    }))
+}
+
 /// Result of one [`project_volumes`] call.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ProjectionStats {
@@ -325,12 +381,9 @@ pub fn project_volumes_with(
             } else {
                 tet_volume(&tet.map(|i| x[i as usize]))
             };
-            let (lo, hi) = ((1.0 - c) * rest_volume[t], (1.0 + e) * rest_volume[t]);
-            let target = if v < lo * (1.0 - 1e-12) {
-                lo
-            } else if v > hi * (1.0 + 1e-12) {
-                hi
-            } else {
+            let p = tet.map(|i| x[i as usize]);
+            let w = tet.map(|i| inv_mass[i as usize]);
+            let Some(outcome) = project_tet(&p, &w, v, rest_volume[t], c, e, mode) else {
                 outside[t] = false;
                 continue;
             };
@@ -339,37 +392,17 @@ pub fn project_volumes_with(
             if sweep == 0 && v <= 0.0 {
                 stats.inverted_before += 1;
             }
-            let p = tet.map(|i| x[i as usize]);
-            let w = tet.map(|i| inv_mass[i as usize]);
-            let g = tet_volume_gradient(&p);
-            let Some(lambda) = solve_lambda_at(&p, &g, v, &w, target, mode) else {
+            let Some(mv) = outcome else {
                 continue;
             };
-            // Trust region: one projection moves no vertex by more than MAX_MOVE_REST_SIZES
-            // times the tet's rest size ∛V₀ (∛V₀ is about half a regular tet's edge, so the
-            // cap is about four edge lengths: enough to restore a tet inverted by 40 % in one go).
-            // Near a sliver the cubic's smallest root can still be metres away (a MakeHuman
-            // breast tet moved a vertex 0.37 m and the next step blew up); the capped move
-            // goes part of the way and later sweeps/steps finish.
-            let reach = (0..4).map(|k| w[k] * g[k].length()).fold(0.0, f64::max);
-            // reach·|λ| > cap ⇔ (reach·|λ|)³ > cap³: no cube root for the usual small move
-            let m = reach * lambda.abs();
-            let cap3 = MAX_MOVE_REST_SIZES.powi(3) * rest_volume[t].abs();
-            let lambda = if reach > 0.0 && m * m * m > cap3 {
-                stats.capped += 1;
-                let cap = MAX_MOVE_REST_SIZES * rest_volume[t].abs().cbrt();
-                lambda.signum() * cap / reach
-            } else {
-                lambda
-            };
+            stats.capped += usize::from(mv.capped);
             clock += 1;
             for k in 0..4 {
                 let i = tet[k] as usize;
-                let d = lambda * w[k] * g[k];
-                x[i] += d;
+                x[i] += mv.delta[k];
                 moved[i] = clock;
                 if let Some(acc) = dx.as_deref_mut() {
-                    acc[i] += d;
+                    acc[i] += mv.delta[k];
                 }
             }
         }
@@ -395,6 +428,62 @@ pub fn project_volumes_with(
         })
         .count();
     stats
+}
+
+/// A jittered `n×n×n` lattice of unit cubes, each split into 6 tets (Kuhn), every 7th
+/// vertex fixed: `(positions, inverse masses, tets, rest volumes)` (tests).
+#[cfg(test)]
+pub(crate) fn jittered_lattice(
+    n: usize,
+    seed: u64,
+) -> (Vec<DVec3>, Vec<f64>, Vec<[u32; 4]>, Vec<f64>) {
+    let id = |i: usize, j: usize, k: usize| (i + n * (j + n * k)) as u32;
+    let mut seed = seed;
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    let rest_x: Vec<DVec3> = (0..n * n * n)
+        .map(|q| DVec3::new((q % n) as f64, ((q / n) % n) as f64, (q / (n * n)) as f64))
+        .collect();
+    let mut tets = Vec::new();
+    for k in 0..n - 1 {
+        for j in 0..n - 1 {
+            for i in 0..n - 1 {
+                let c = |a: usize, b: usize, d: usize| id(i + a, j + b, k + d);
+                let (v0, v7) = (c(0, 0, 0), c(1, 1, 1));
+                for (p, q) in [
+                    (c(1, 0, 0), c(1, 1, 0)),
+                    (c(1, 1, 0), c(0, 1, 0)),
+                    (c(0, 1, 0), c(0, 1, 1)),
+                    (c(0, 1, 1), c(0, 0, 1)),
+                    (c(0, 0, 1), c(1, 0, 1)),
+                    (c(1, 0, 1), c(1, 0, 0)),
+                ] {
+                    let mut t = [v0, p, q, v7];
+                    let pos = t.map(|i| rest_x[i as usize]);
+                    if tet_volume(&pos) < 0.0 {
+                        t.swap(1, 2);
+                    }
+                    tets.push(t);
+                }
+            }
+        }
+    }
+    let rest: Vec<f64> = tets
+        .iter()
+        .map(|t| tet_volume(&t.map(|i| rest_x[i as usize])))
+        .collect();
+    let inv: Vec<f64> = (0..rest_x.len())
+        .map(|q| if q % 7 == 0 { 0.0 } else { 1.0 + rnd().abs() })
+        .collect();
+    let x0: Vec<DVec3> = rest_x
+        .iter()
+        .map(|p| *p + 0.25 * DVec3::new(rnd(), rnd(), rnd()))
+        .collect();
+    (x0, inv, tets, rest)
 }
 
 #[cfg(test)]
@@ -570,54 +659,7 @@ mod tests {
 
     #[test]
     fn skipping_untouched_tets_is_bit_identical() {
-        // a jittered 5×5×5 lattice, each cube split into 6 tets (Kuhn), some vertices fixed
-        let n = 5;
-        let id = |i: usize, j: usize, k: usize| (i + n * (j + n * k)) as u32;
-        let mut seed = 99u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
-        let rest_x: Vec<DVec3> = (0..n * n * n)
-            .map(|q| DVec3::new((q % n) as f64, ((q / n) % n) as f64, (q / (n * n)) as f64))
-            .collect();
-        let mut tets = Vec::new();
-        for k in 0..n - 1 {
-            for j in 0..n - 1 {
-                for i in 0..n - 1 {
-                    let c = |a: usize, b: usize, d: usize| id(i + a, j + b, k + d);
-                    let (v0, v7) = (c(0, 0, 0), c(1, 1, 1));
-                    for (p, q) in [
-                        (c(1, 0, 0), c(1, 1, 0)),
-                        (c(1, 1, 0), c(0, 1, 0)),
-                        (c(0, 1, 0), c(0, 1, 1)),
-                        (c(0, 1, 1), c(0, 0, 1)),
-                        (c(0, 0, 1), c(1, 0, 1)),
-                        (c(1, 0, 1), c(1, 0, 0)),
-                    ] {
-                        let mut t = [v0, p, q, v7];
-                        let pos = t.map(|i| rest_x[i as usize]);
-                        if tet_volume(&pos) < 0.0 {
-                            t.swap(1, 2);
-                        }
-                        tets.push(t);
-                    }
-                }
-            }
-        }
-        let rest: Vec<f64> = tets
-            .iter()
-            .map(|t| tet_volume(&t.map(|i| rest_x[i as usize])))
-            .collect();
-        let inv: Vec<f64> = (0..rest_x.len())
-            .map(|q| if q % 7 == 0 { 0.0 } else { 1.0 + rnd().abs() })
-            .collect();
-        let x0: Vec<DVec3> = rest_x
-            .iter()
-            .map(|p| *p + 0.25 * DVec3::new(rnd(), rnd(), rnd()))
-            .collect();
+        let (x0, inv, tets, rest) = jittered_lattice(5, 99);
         let mut a = x0.clone();
         let last = reference(&mut a, &inv, &tets, &rest, 0.03);
         let mut b = x0.clone();

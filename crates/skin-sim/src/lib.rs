@@ -29,6 +29,7 @@ pub mod error;
 pub mod forces;
 pub mod layers;
 pub mod material;
+pub mod partition;
 pub mod refine;
 
 pub use body::{SSOR_OMEGA, SkinBody, SkinStepStats};

@@ -1,7 +1,7 @@
 //! Times the phases of `SkinBody::step` on the skin bench's squeezed arm or torso
 //! (`benches/skin_step.rs`), for profiling and for before/after comparisons on a noisy
 //! machine (minima and medians over many steps): `cargo run --release -p skin-sim --example
-//! step_profile -- [arm|torso] [STEPS]` (defaults: arm, 300 steps).
+//! step_phases -- [arm|torso] [STEPS]` (defaults: arm, 300 steps).
 
 #[path = "../../../benches/common/skin_arm.rs"]
 mod skin_arm;

@@ -1,0 +1,543 @@
+//! The geometric volume constraint on two threads: a two-way split of the tets.
+//!
+//! [`crate::constraint::project_volumes_with`] is a Gauss–Seidel sweep over the tets in id
+//! order, one after the other. Here the vertices are split into two halves by a plane across
+//! the body's shortest extent, balanced by the tets that can move: a limb or a torso is cut
+//! lengthwise into front and back (or left and right), so that a garment's ring of
+//! compressed tissue, where the violating tets are, falls half in each. (A cut across the
+//! length, one cross-section, would be smaller, but then a band's ring lies in one half and
+//! one thread does all the work.) A tet with all four vertices in half
+//! `h` belongs to part `h`; the others (the few straddling the cut) to the interface. Each
+//! sweep projects part 0 and part 1 at the same time, one thread each, then the interface
+//! tets. Parts 0 and 1 share no vertex, so running them together is the same as running part
+//! 0 and then part 1: the result is that of a serial sweep in the order part 0, part 1,
+//! interface (each in id order), bit for bit, whatever the thread count (tested against
+//! exactly that serial sweep). Only the order differs from the plain sweep in id order.
+//!
+//! The vertices are renumbered so that each half is a contiguous range (positions are
+//! gathered into that order on entry and scattered back on exit), which lets the two halves
+//! write their own slices without locks or `unsafe`.
+//!
+//! Later sweeps skip a tet none of whose vertices moved since it was found inside its range,
+//! as the serial sweep does; with the two halves running at once the stamps are per phase
+//! (halves, then interface, of each sweep), and a vertex moved in the same phase as the check
+//! counts as moved after it (a conservative recheck, which changes nothing).
+
+use crate::constraint::{LambdaSolve, ProjectionStats, project_tet};
+use crate::forces::tet_volume;
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// Below this many tets the two parts run one after the other on the calling thread (same
+/// result).
+const PAR_MIN: usize = 4096;
+
+/// The two-way split of a tet mesh (module docs), built once per mesh.
+#[derive(Clone, Debug, Default)]
+pub struct TetPartition {
+    /// Original vertex at each renumbered position: half 0 is `..boundary`, half 1 the rest.
+    perm: Vec<u32>,
+    boundary: usize,
+    /// Tets in processing order: part 0 (renumbered vertices), part 1 (renumbered, minus
+    /// `boundary`: indices into half 1's slice), then the interface (renumbered).
+    tets: Vec<[u32; 4]>,
+    /// Original id of each tet in `tets`.
+    ids: Vec<u32>,
+    /// Ends of part 0 and part 1 in `tets` (the interface runs to the end).
+    ends: [usize; 2],
+}
+
+impl TetPartition {
+    /// Splits the tets of a mesh with vertex `positions` and inverse masses `inv_mass`
+    /// (0: fixed) by a plane across the shortest extent of the movable vertices. The halves
+    /// are balanced by the tets that can move (with a free vertex); tets of fixed vertices only
+    /// cost a volume check. Tets naming a vertex out of range go to the
+    /// interface (a mesh built by [`crate::TetLayerBuilder`] has none).
+    #[must_use]
+    pub fn new(tets: &[[u32; 4]], positions: &[DVec3], inv_mass: &[f64]) -> Self {
+        let vertices = inv_mass.len().min(positions.len());
+        if vertices == 0 {
+            return Self::default();
+        }
+        let valid = |t: &[u32; 4]| t.iter().all(|&i| (i as usize) < vertices);
+        let mut corners = vec![0usize; vertices];
+        for t in tets.iter().filter(|t| valid(t)) {
+            if t.iter().any(|&i| inv_mass[i as usize] > 0.0) {
+                for &i in t {
+                    corners[i as usize] += 1;
+                }
+            }
+        }
+        // the axis of the shortest extent of the movable vertices; vertices in order along it
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for (v, p) in positions[..vertices].iter().enumerate() {
+            if corners[v] > 0 && p.is_finite() {
+                lo = lo.min(*p);
+                hi = hi.max(*p);
+            }
+        }
+        let ext = (hi - lo).to_array();
+        let axis = (0..3)
+            .min_by(|&a, &b| ext[a].total_cmp(&ext[b]))
+            .unwrap_or(0);
+        let mut order: Vec<u32> = (0..vertices as u32).collect();
+        order.sort_by(|&a, &b| {
+            positions[a as usize][axis]
+                .total_cmp(&positions[b as usize][axis])
+                .then(a.cmp(&b))
+        });
+        let mut half = vec![1u8; vertices];
+        let corners = |v: u32| corners[v as usize];
+        let total: usize = (0..vertices as u32).map(corners).sum();
+        let mut acc = 0;
+        for &v in &order {
+            if 2 * acc >= total {
+                break;
+            }
+            half[v as usize] = 0;
+            acc += corners(v);
+        }
+        let mut perm: Vec<u32> = (0..vertices as u32)
+            .filter(|&v| half[v as usize] == 0)
+            .collect();
+        let boundary = perm.len();
+        perm.extend((0..vertices as u32).filter(|&v| half[v as usize] == 1));
+        let mut pos = vec![0u32; vertices];
+        for (k, &v) in perm.iter().enumerate() {
+            pos[v as usize] = k as u32;
+        }
+        let part = |t: &[u32; 4]| -> u8 {
+            if !valid(t) {
+                return 2;
+            }
+            let h = half[t[0] as usize];
+            if t.iter().all(|&i| half[i as usize] == h) {
+                h
+            } else {
+                2
+            }
+        };
+        let (mut out, mut ids) = (
+            Vec::with_capacity(tets.len()),
+            Vec::with_capacity(tets.len()),
+        );
+        let mut ends = [0; 2];
+        for p in 0..3u8 {
+            for (id, t) in tets.iter().enumerate() {
+                if part(t) != p {
+                    continue;
+                }
+                let shift = if p == 1 { boundary as u32 } else { 0 };
+                out.push(t.map(|i| {
+                    if (i as usize) < vertices {
+                        pos[i as usize] - shift
+                    } else {
+                        i
+                    }
+                }));
+                ids.push(id as u32);
+            }
+            if p < 2 {
+                ends[p as usize] = out.len();
+            }
+        }
+        Self {
+            perm,
+            boundary,
+            tets: out,
+            ids,
+            ends,
+        }
+    }
+
+    /// The original tet ids in processing order: part 0, part 1, interface.
+    #[must_use]
+    pub fn tet_order(&self) -> &[u32] {
+        &self.ids
+    }
+
+    /// How many tets straddle the cut (projected after the two parts, on one thread).
+    #[must_use]
+    pub fn interface_tets(&self) -> usize {
+        self.tets.len() - self.ends[1]
+    }
+
+    /// The number of vertices and tets it was built for.
+    #[must_use]
+    pub fn size(&self) -> (usize, usize) {
+        (self.perm.len(), self.tets.len())
+    }
+}
+
+/// Scratch of [`project_volumes_split`] in the partition's vertex and tet order.
+#[derive(Clone, Debug, Default)]
+pub struct SplitWorkspace {
+    x: Vec<DVec3>,
+    inv: Vec<f64>,
+    dx: Vec<DVec3>,
+    moved: Vec<u32>,
+    checked: Vec<u32>,
+    outside: Vec<bool>,
+    volume: Vec<f64>,
+    rest: Vec<f64>,
+}
+
+/// What a sweep of one part reads and writes (slices of the workspace; vertex indices of
+/// `tets` index `x`, `inv`, `dx` and `moved`).
+struct Part<'a> {
+    tets: &'a [[u32; 4]],
+    rest: &'a [f64],
+    entry: &'a [f64],
+    inv: &'a [f64],
+    x: &'a mut [DVec3],
+    dx: &'a mut [DVec3],
+    moved: &'a mut [u32],
+    checked: &'a mut [u32],
+    outside: &'a mut [bool],
+}
+
+/// The parameters of one phase of one sweep.
+#[derive(Clone, Copy)]
+struct Phase {
+    c: f64,
+    e: f64,
+    mode: LambdaSolve,
+    /// This phase's stamp (≥ 1, increasing).
+    stamp: u32,
+    first: bool,
+}
+
+impl Part<'_> {
+    /// The tet needs a (re)check: it was outside, or a vertex moved in or after the phase of
+    /// its last check.
+    fn dirty(&self, t: usize) -> bool {
+        self.outside[t]
+            || self.tets[t]
+                .iter()
+                .any(|&i| self.moved[i as usize] >= self.checked[t])
+    }
+
+    /// One phase: every (dirty) tet checked and projected in order. Returns the violating
+    /// tets met.
+    fn sweep(&mut self, ph: Phase, stats: &mut ProjectionStats) -> usize {
+        let mut count = 0;
+        for t in 0..self.tets.len() {
+            if !ph.first && !self.dirty(t) {
+                continue;
+            }
+            let tet = self.tets[t];
+            self.checked[t] = ph.stamp;
+            let v = if ph.first && tet.iter().all(|&i| self.moved[i as usize] == 0) {
+                self.entry[t]
+            } else {
+                tet_volume(&tet.map(|i| self.x[i as usize]))
+            };
+            let p = tet.map(|i| self.x[i as usize]);
+            let w = tet.map(|i| self.inv[i as usize]);
+            let Some(outcome) = project_tet(&p, &w, v, self.rest[t], ph.c, ph.e, ph.mode) else {
+                self.outside[t] = false;
+                continue;
+            };
+            self.outside[t] = true;
+            count += 1;
+            if ph.first && v <= 0.0 {
+                stats.inverted_before += 1;
+            }
+            let Some(mv) = outcome else {
+                continue;
+            };
+            stats.capped += usize::from(mv.capped);
+            for k in 0..4 {
+                let i = tet[k] as usize;
+                self.x[i] += mv.delta[k];
+                self.dx[i] += mv.delta[k];
+                self.moved[i] = ph.stamp;
+            }
+        }
+        count
+    }
+}
+
+/// [`crate::constraint::project_volumes_with`] on the two parts of `part` at once, then its
+/// interface (module docs): the same bounds, sweeps, statistics and `dx` rule, with the
+/// tets projected in the order [`TetPartition::tet_order`].
+///
+/// # Panics
+/// If `part` was built for a mesh with another number of vertices or tets than `x`,
+/// `inv_mass` and `rest_volume` (a programming error: build it from the same mesh).
+#[allow(clippy::too_many_arguments)]
+pub fn project_volumes_split(
+    ws: &mut SplitWorkspace,
+    part: &TetPartition,
+    x: &mut [DVec3],
+    inv_mass: &[f64],
+    rest_volume: &[f64],
+    c: f64,
+    e: f64,
+    mode: LambdaSolve,
+    max_sweeps: usize,
+    dx: Option<&mut [DVec3]>,
+) -> ProjectionStats {
+    let (nv, nt) = part.size();
+    assert!(
+        x.len() == nv && inv_mass.len() == nv && rest_volume.len() == nt,
+        "TetPartition built for {nv} vertices and {nt} tets, used with {} / {} / {}",
+        x.len(),
+        inv_mass.len(),
+        rest_volume.len()
+    );
+    let mut stats = ProjectionStats::default();
+    ws.x.clear();
+    ws.x.extend(part.perm.iter().map(|&v| x[v as usize]));
+    ws.inv.clear();
+    ws.inv
+        .extend(part.perm.iter().map(|&v| inv_mass[v as usize]));
+    ws.rest.clear();
+    ws.rest
+        .extend(part.ids.iter().map(|&t| rest_volume[t as usize]));
+    ws.dx.clear();
+    ws.dx.resize(nv, DVec3::ZERO);
+    ws.moved.clear();
+    ws.moved.resize(nv, 0);
+    ws.checked.clear();
+    ws.checked.resize(nt, 0);
+    ws.outside.clear();
+    ws.outside.resize(nt, false);
+    ws.volume.resize(nt, 0.0);
+    let large = nt >= PAR_MIN;
+    let [e0, e1] = part.ends;
+    let b = part.boundary;
+    // entry volumes (part 1's tets index half 1's slice)
+    {
+        let (x0, x1) = ws.x.split_at(b);
+        let (xs, tets) = (&ws.x, &part.tets);
+        let vol = |(t, v): (usize, &mut f64)| {
+            let pos = if (e0..e1).contains(&t) {
+                x1
+            } else if t < e0 {
+                x0
+            } else {
+                xs
+            };
+            *v = tet_volume(&tets[t].map(|i| pos[i as usize]));
+        };
+        if large {
+            ws.volume
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(PAR_MIN / 4)
+                .for_each(vol);
+        } else {
+            ws.volume.iter_mut().enumerate().for_each(vol);
+        }
+    }
+    let mut halves_stats = [ProjectionStats::default(); 2];
+    for sweep in 0..max_sweeps.max(1) {
+        let first = sweep == 0;
+        let stamp = 1 + 2 * sweep as u32;
+        let ph = Phase {
+            c,
+            e,
+            mode,
+            stamp,
+            first,
+        };
+        let (counts, iface) = {
+            let (x0, x1) = ws.x.split_at_mut(b);
+            let (d0, d1) = ws.dx.split_at_mut(b);
+            let (m0, m1) = ws.moved.split_at_mut(b);
+            let (i0, i1) = ws.inv.split_at(b);
+            let (c0, rest_c) = ws.checked.split_at_mut(e0);
+            let (c1, _) = rest_c.split_at_mut(e1 - e0);
+            let (o0, rest_o) = ws.outside.split_at_mut(e0);
+            let (o1, _) = rest_o.split_at_mut(e1 - e0);
+            let mut p0 = Part {
+                tets: &part.tets[..e0],
+                rest: &ws.rest[..e0],
+                entry: &ws.volume[..e0],
+                inv: i0,
+                x: x0,
+                dx: d0,
+                moved: m0,
+                checked: c0,
+                outside: o0,
+            };
+            let mut p1 = Part {
+                tets: &part.tets[e0..e1],
+                rest: &ws.rest[e0..e1],
+                entry: &ws.volume[e0..e1],
+                inv: i1,
+                x: x1,
+                dx: d1,
+                moved: m1,
+                checked: c1,
+                outside: o1,
+            };
+            let [s0, s1] = &mut halves_stats;
+            let counts = if large {
+                rayon::join(|| p0.sweep(ph, s0), || p1.sweep(ph, s1))
+            } else {
+                (p0.sweep(ph, s0), p1.sweep(ph, s1))
+            };
+            let mut pi = Part {
+                tets: &part.tets[e1..],
+                rest: &ws.rest[e1..],
+                entry: &ws.volume[e1..],
+                inv: &ws.inv,
+                x: &mut ws.x,
+                dx: &mut ws.dx,
+                moved: &mut ws.moved,
+                checked: &mut ws.checked[e1..],
+                outside: &mut ws.outside[e1..],
+            };
+            let iface = pi.sweep(
+                Phase {
+                    stamp: stamp + 1,
+                    ..ph
+                },
+                &mut stats,
+            );
+            (counts, iface)
+        };
+        let count = counts.0 + counts.1 + iface;
+        if first {
+            stats.violating = count;
+        }
+        stats.sweeps = sweep + 1;
+        if count == 0 {
+            break;
+        }
+    }
+    for s in halves_stats {
+        stats.capped += s.capped;
+        stats.inverted_before += s.inverted_before;
+    }
+    // a tet found inside its range (relative 1e-12) and untouched since is inside at 1e-9
+    let positions = |t: usize| {
+        let base = if (e0..e1).contains(&t) { b } else { 0 };
+        part.tets[t].map(|i| ws.x[i as usize + base])
+    };
+    let untouched = |t: usize| {
+        let base = if (e0..e1).contains(&t) { b } else { 0 };
+        !ws.outside[t]
+            && part.tets[t]
+                .iter()
+                .all(|&i| ws.moved[i as usize + base] < ws.checked[t])
+    };
+    stats.remaining = (0..nt)
+        .filter(|&t| {
+            let (lo, hi) = ((1.0 - c) * ws.rest[t], (1.0 + e) * ws.rest[t]);
+            if lo > 0.0 && hi > 0.0 && untouched(t) {
+                return false;
+            }
+            let v = tet_volume(&positions(t));
+            v < lo * (1.0 - 1e-9) || v > hi * (1.0 + 1e-9)
+        })
+        .count();
+    for (k, &v) in part.perm.iter().enumerate() {
+        x[v as usize] = ws.x[k];
+    }
+    if let Some(acc) = dx {
+        for (k, &v) in part.perm.iter().enumerate() {
+            acc[v as usize] += ws.dx[k];
+        }
+    }
+    stats
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::constraint::{jittered_lattice, project_volumes};
+
+    fn bits(x: &[DVec3]) -> Vec<[u64; 3]> {
+        x.iter().map(|p| p.to_array().map(f64::to_bits)).collect()
+    }
+
+    /// Parts 0 and 1 share no vertex, every tet is in exactly one place, and the cut is small.
+    #[test]
+    fn parts_are_disjoint_and_the_interface_is_small() {
+        let (x0, inv, tets, _) = jittered_lattice(10, 3);
+        let part = TetPartition::new(&tets, &x0, &inv);
+        let mut order = part.tet_order().to_vec();
+        order.sort_unstable();
+        assert_eq!(order, (0..tets.len() as u32).collect::<Vec<_>>());
+        let [e0, e1] = part.ends;
+        assert!(e0 > tets.len() / 3 && e1 - e0 > tets.len() / 3, "{e0} {e1}");
+        assert!(
+            part.interface_tets() < tets.len() / 5,
+            "{}",
+            part.interface_tets()
+        );
+        let b = part.boundary as u32;
+        assert!(part.tets[..e0].iter().flatten().all(|&i| i < b));
+        let half1 = part.perm.len() as u32 - b;
+        assert!(part.tets[e0..e1].iter().flatten().all(|&i| i < half1));
+        // the renumbering maps each part tet back to its own vertices
+        for (k, &id) in part.ids.iter().enumerate() {
+            let shift = if (e0..e1).contains(&k) { b } else { 0 };
+            let orig = part.tets[k].map(|i| part.perm[(i + shift) as usize]);
+            assert_eq!(orig, tets[id as usize]);
+        }
+    }
+
+    /// The split projection is the serial sweep over the tets in the partition's order, bit
+    /// for bit (positions, displacements, statistics), with one thread or two.
+    #[test]
+    fn split_projection_equals_the_serial_sweep_in_its_order() {
+        let (x0, inv, tets, rest) = jittered_lattice(10, 5);
+        // a milder jitter (30 % of the lattice's): most tets start inside their range and are
+        // pushed out by their neighbours' projections, which the skipping must notice
+        let x0: Vec<DVec3> = x0
+            .iter()
+            .map(|p| p.round() + 0.3 * (*p - p.round()))
+            .collect();
+        assert!(tets.len() >= PAR_MIN, "exercise the parallel path");
+        let part = TetPartition::new(&tets, &x0, &inv);
+        let order = part.tet_order();
+        let otets: Vec<[u32; 4]> = order.iter().map(|&t| tets[t as usize]).collect();
+        let orest: Vec<f64> = order.iter().map(|&t| rest[t as usize]).collect();
+        for mode in [LambdaSolve::ExactCubic, LambdaSolve::Linearised] {
+            let (mut xa, mut da) = (x0.clone(), vec![DVec3::ZERO; x0.len()]);
+            let sa = project_volumes(
+                &mut xa,
+                &inv,
+                &otets,
+                &orest,
+                0.03,
+                0.02,
+                mode,
+                4,
+                Some(&mut da),
+            );
+            assert!(sa.violating > 500 && sa.sweeps > 2, "{sa:?}");
+            for threads in [1, 2] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .expect("pool");
+                let (mut xb, mut db) = (x0.clone(), vec![DVec3::ZERO; x0.len()]);
+                let sb = pool.install(|| {
+                    project_volumes_split(
+                        &mut SplitWorkspace::default(),
+                        &part,
+                        &mut xb,
+                        &inv,
+                        &rest,
+                        0.03,
+                        0.02,
+                        mode,
+                        4,
+                        Some(&mut db),
+                    )
+                });
+                assert_eq!(sa, sb, "{mode:?}, {threads} threads");
+                assert!(
+                    bits(&xa) == bits(&xb),
+                    "{mode:?}, {threads} threads: positions"
+                );
+                assert!(bits(&da) == bits(&db), "{mode:?}, {threads} threads: dx");
+            }
+        }
+    }
+}
