@@ -187,15 +187,23 @@ struct Half<'a> {
 }
 
 impl Half<'_> {
-    /// `(D̃ + L')·y = rhs` on this half (`rhs`, `y` the half's rows).
-    fn lower(&self, rhs: &[DVec3], y: &mut [DVec3]) {
-        for o in 0..y.len() {
+    /// `(D̃ + L')·y = rhs` on this half for two right-hand sides at once (`rhs`, `y` the
+    /// half's rows; each block loaded once, the same values as two separate sweeps).
+    fn lower2(&self, rhs: [&[DVec3]; 2], y: [&mut [DVec3]; 2]) {
+        let [ra, rb] = rhs;
+        let [ya, yb] = y;
+        for o in 0..ya.len() {
             let s = self.seg[self.off + o];
-            let mut acc = rhs[o];
+            let (mut a, mut b) = (ra[o], rb[o]);
             for q in s[0] as usize..s[1] as usize {
-                acc -= self.blocks[self.slot[q] as usize] * y[self.col[q] as usize - self.off];
+                let m = self.blocks[self.slot[q] as usize];
+                let c = self.col[q] as usize - self.off;
+                a -= m * ya[c];
+                b -= m * yb[c];
             }
-            y[o] = self.pinv[self.off + o] * acc;
+            let pinv = self.pinv[self.off + o];
+            ya[o] = pinv * a;
+            yb[o] = pinv * b;
         }
     }
 
@@ -259,27 +267,36 @@ fn solve_in_pool(
     ws.bis.update(&a.pattern, constrained);
     let nf = ws.bis.row.len();
     let split = ws.bis.split;
+    // every vector but `x` is written before it is read
     for v in [
         &mut ws.rhs,
         &mut ws.r,
         &mut ws.c,
         &mut ws.t,
         &mut ws.u,
-        &mut ws.x,
         &mut ws.z,
     ] {
-        v.clear();
         v.resize(nf, DVec3::ZERO);
     }
+    ws.x.clear();
+    ws.x.resize(nf, DVec3::ZERO);
     ws.product.resize(p.n(), DVec3::ZERO);
-    ws.pinv.clear();
-    ws.dg.clear();
-    for &i in &ws.bis.row {
-        let d = a.blocks[p.diag_slot(i as usize)];
-        ws.pinv.push(omega * block_inverse(d));
-        ws.dg.push(d * (1.0 / omega));
-    }
     let large = nf >= PAR_MIN_ROWS;
+    ws.pinv.resize(nf, DMat3::ZERO);
+    ws.dg.resize(nf, DMat3::ZERO);
+    {
+        let rows = &ws.bis.row;
+        let diag = |off: usize, pinv: &mut [DMat3], dg: &mut [DMat3]| {
+            for (o, (pi, di)) in pinv.iter_mut().zip(dg.iter_mut()).enumerate() {
+                let d = a.blocks[p.diag_slot(rows[off + o] as usize)];
+                *pi = omega * block_inverse(d);
+                *di = d * (1.0 / omega);
+            }
+        };
+        let (p0, p1) = ws.pinv.split_at_mut(split);
+        let (d0, d1) = ws.dg.split_at_mut(split);
+        both(large, || diag(0, p0, d0), || diag(split, p1, d1));
+    }
     let w2 = 2.0 - omega;
     let (bis, dg) = (&ws.bis, &ws.dg);
     let halves = [0, split].map(|off| Half {
@@ -290,37 +307,35 @@ fn solve_in_pool(
         blocks: &a.blocks,
         pinv: &ws.pinv,
     });
-    let lower_both = |rhs: &[DVec3], y: &mut [DVec3]| {
-        let (r0, r1) = rhs.split_at(split);
-        let (y0, y1) = y.split_at_mut(split);
-        both(
-            large,
-            || halves[0].lower(r0, y0),
-            || halves[1].lower(r1, y1),
-        );
-    };
     let energy = |y: &[DVec3]| -> f64 { (0..nf).map(|q| y[q].dot(dg[q] * y[q])).sum() };
-    // δ0 = (Sb)ᵀ P⁻¹ (Sb) = b̂ᵀ D̃ b̂, b̂ = (D̃ + L')⁻¹ Sb
+    // δ0 = (Sb)ᵀ P⁻¹ (Sb) = b̂ᵀ D̃ b̂, b̂ = (D̃ + L')⁻¹ Sb (into `u`, free until the loop), and
+    // r̂ = (D̃ + L')⁻¹ S(b − A·dv), in one pair of sweeps; ĉ = D̃ r̂, x̂ = 0
+    match initial_product {
+        Some(q) if q.len() == ws.product.len() => std::mem::swap(q, &mut ws.product),
+        _ => a.mul_vec(dv, &mut ws.product),
+    }
     for (q, &i) in bis.row.iter().enumerate() {
         ws.rhs[q] = b[i as usize];
+        ws.c[q] = b[i as usize] - ws.product[i as usize];
     }
-    lower_both(&ws.rhs, &mut ws.r);
-    let delta0 = energy(&ws.r);
+    {
+        let (b0, b1) = ws.rhs.split_at(split);
+        let (c0, c1) = ws.c.split_at(split);
+        let (u0, u1) = ws.u.split_at_mut(split);
+        let (r0, r1) = ws.r.split_at_mut(split);
+        both(
+            large,
+            || halves[0].lower2([b0, c0], [u0, r0]),
+            || halves[1].lower2([b1, c1], [u1, r1]),
+        );
+    }
+    let delta0 = energy(&ws.u);
     if !delta0.is_finite() {
         return Err(SolveError::NonFinite);
     }
     if delta0 == 0.0 {
         return Ok(SolveInfo::default());
     }
-    // r̂ = (D̃ + L')⁻¹ S(b − A·dv), ĉ = D̃ r̂, x̂ = 0
-    match initial_product {
-        Some(q) if q.len() == ws.product.len() => std::mem::swap(q, &mut ws.product),
-        _ => a.mul_vec(dv, &mut ws.product),
-    }
-    for (q, &i) in bis.row.iter().enumerate() {
-        ws.rhs[q] = b[i as usize] - ws.product[i as usize];
-    }
-    lower_both(&ws.rhs, &mut ws.r);
     for q in 0..nf {
         ws.c[q] = dg[q] * ws.r[q];
     }
