@@ -222,31 +222,32 @@ pub(crate) struct TetMove {
     pub capped: bool,
 }
 
-/// Checks one tet of volume `v` at `p` (inverse masses `w`) against `[(1−c)V₀, (1+e)V₀]`:
-/// `None` if inside (relative 1e-12), else `Some` of its projection onto the violated bound,
-/// or `Some(None)` if no λ exists (every vertex fixed, or a degenerate gradient).
+/// The bound of `[(1−c)V₀, (1+e)V₀]` a tet of volume `v` violates (relative 1e-12), if any.
+#[inline]
+pub(crate) fn violated_bound(v: f64, rest: f64, c: f64, e: f64) -> Option<f64> {
+    let (lo, hi) = ((1.0 - c) * rest, (1.0 + e) * rest);
+    if v < lo * (1.0 - 1e-12) {
+        Some(lo)
+    } else if v > hi * (1.0 + 1e-12) {
+        Some(hi)
+    } else {
+        None
+    }
+}
+
+/// The projection of a tet of volume `v` at `p` (inverse masses `w`, rest volume `rest`) onto
+/// the bound `target`, or `None` if no λ exists (every vertex fixed, or a degenerate gradient).
 #[inline]
 pub(crate) fn project_tet(
     p: &[DVec3; 4],
     w: &[f64; 4],
     v: f64,
+    target: f64,
     rest: f64,
-    c: f64,
-    e: f64,
     mode: LambdaSolve,
-) -> Option<Option<TetMove>> {
-    let (lo, hi) = ((1.0 - c) * rest, (1.0 + e) * rest);
-    let target = if v < lo * (1.0 - 1e-12) {
-        lo
-    } else if v > hi * (1.0 + 1e-12) {
-        hi
-    } else {
-        return None;
-    };
+) -> Option<TetMove> {
     let g = tet_volume_gradient(p);
-    let Some(lambda) = solve_lambda_at(p, &g, v, w, target, mode) else {
-        return Some(None);
-    };
+    let lambda = solve_lambda_at(p, &g, v, w, target, mode)?;
     // Trust region: one projection moves no vertex by more than MAX_MOVE_REST_SIZES
     // times the tet's rest size ∛V₀ (∛V₀ is about half a regular tet's edge, so the
     // cap is about four edge lengths: enough to restore a tet inverted by 40 % in one go).
@@ -264,10 +265,10 @@ pub(crate) fn project_tet(
     } else {
         lambda
     };
-    Some(Some(TetMove {
+    Some(TetMove {
         delta: std::array::from_fn(|k| lambda * w[k] * g[k]),
         capped,
-    }))
+    })
 }
 
 /// Result of one [`project_volumes`] call.
@@ -300,7 +301,9 @@ pub struct ProjectionWorkspace {
 }
 
 /// Projects every tet into `[(1−c)V₀, (1+e)V₀]`, Gauss–Seidel over the tets, up to
-/// `max_sweeps` sweeps or until no tet violates its range. `inv_mass` is 0 for fixed vertices.
+/// `max_sweeps` sweeps or until no tet violates its range. `inv_mass` is 0 for fixed vertices;
+/// a tet of four fixed vertices is not checked (nothing can move it; the statistics leave it
+/// out).
 /// Returns what it did; positions are updated in place and `dx` (if given) accumulates each
 /// vertex's total displacement.
 pub fn project_volumes(
@@ -342,6 +345,9 @@ pub fn project_volumes_with(
     mut dx: Option<&mut [DVec3]>,
 ) -> ProjectionStats {
     let mut stats = ProjectionStats::default();
+    // nothing can move a tet of four fixed vertices: it is not checked (its entry volume is
+    // NaN, which is also what a tet at non-finite positions has: that one counts as inside)
+    let frozen = |tet: &[u32; 4]| tet.iter().all(|&i| inv_mass[i as usize] == 0.0);
     ws.moved.clear();
     ws.moved.resize(x.len(), 0);
     ws.checked.clear();
@@ -351,7 +357,13 @@ pub fn project_volumes_with(
     ws.volume.resize(tets.len(), 0.0);
     {
         let xr = &*x;
-        let vol = |(tet, v): (&[u32; 4], &mut f64)| *v = tet_volume(&tet.map(|i| xr[i as usize]));
+        let vol = |(tet, v): (&[u32; 4], &mut f64)| {
+            *v = if frozen(tet) {
+                f64::NAN
+            } else {
+                tet_volume(&tet.map(|i| xr[i as usize]))
+            };
+        };
         if tets.len() >= PAR_MIN {
             tets.par_iter()
                 .zip(ws.volume.par_iter_mut())
@@ -372,7 +384,7 @@ pub fn project_volumes_with(
     for sweep in 0..max_sweeps.max(1) {
         let mut count = 0;
         for (t, tet) in tets.iter().enumerate() {
-            if sweep > 0 && !dirty(t, tet, moved, checked, outside) {
+            if (sweep > 0 && !dirty(t, tet, moved, checked, outside)) || entry_volume[t].is_nan() {
                 continue;
             }
             checked[t] = clock;
@@ -381,9 +393,7 @@ pub fn project_volumes_with(
             } else {
                 tet_volume(&tet.map(|i| x[i as usize]))
             };
-            let p = tet.map(|i| x[i as usize]);
-            let w = tet.map(|i| inv_mass[i as usize]);
-            let Some(outcome) = project_tet(&p, &w, v, rest_volume[t], c, e, mode) else {
+            let Some(target) = violated_bound(v, rest_volume[t], c, e) else {
                 outside[t] = false;
                 continue;
             };
@@ -392,7 +402,9 @@ pub fn project_volumes_with(
             if sweep == 0 && v <= 0.0 {
                 stats.inverted_before += 1;
             }
-            let Some(mv) = outcome else {
+            let p = tet.map(|i| x[i as usize]);
+            let w = tet.map(|i| inv_mass[i as usize]);
+            let Some(mv) = project_tet(&p, &w, v, target, rest_volume[t], mode) else {
                 continue;
             };
             stats.capped += usize::from(mv.capped);
@@ -419,6 +431,9 @@ pub fn project_volumes_with(
         .iter()
         .enumerate()
         .filter(|(t, tet)| {
+            if entry_volume[*t].is_nan() {
+                return false;
+            }
             let (lo, hi) = ((1.0 - c) * rest_volume[*t], (1.0 + e) * rest_volume[*t]);
             if lo > 0.0 && hi > 0.0 && !dirty(*t, tet, moved, checked, outside) {
                 return false;

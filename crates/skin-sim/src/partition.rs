@@ -23,7 +23,10 @@
 //! (halves, then interface, of each sweep), and a vertex moved in the same phase as the check
 //! counts as moved after it (a conservative recheck, which changes nothing).
 
-use crate::constraint::{LambdaSolve, ProjectionStats, project_tet};
+use crate::constraint::{
+    LambdaSolve, ProjectionStats, ProjectionWorkspace, project_tet, project_volumes_with,
+    violated_bound,
+};
 use crate::forces::tet_volume;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -45,27 +48,45 @@ pub struct TetPartition {
     ids: Vec<u32>,
     /// Ends of part 0 and part 1 in `tets` (the interface runs to the end).
     ends: [usize; 2],
+    /// The vertices fixed when it was built: the split leaves out the tets of four of them
+    /// (nothing can move those), so each call checks that they are still fixed.
+    fixed: Vec<u32>,
+    /// Vertices and tets of the mesh.
+    mesh: (usize, usize),
+    /// `false` if some tet names a vertex out of range (the serial sweep handles it).
+    usable: bool,
 }
 
 impl TetPartition {
     /// Splits the tets of a mesh with vertex `positions` and inverse masses `inv_mass`
-    /// (0: fixed) by a plane across the shortest extent of the movable vertices. The halves
-    /// are balanced by the tets that can move (with a free vertex); tets of fixed vertices only
-    /// cost a volume check. Tets naming a vertex out of range go to the
-    /// interface (a mesh built by [`crate::TetLayerBuilder`] has none).
+    /// (0: fixed) by a plane across the shortest extent of the movable vertices, into halves
+    /// balanced by movable tets (with a free vertex). Tets of four fixed vertices are left out
+    /// (as the serial sweep skips them); on the virtual humans, where only the region under
+    /// the garment is simulated, that is most of the body.
     #[must_use]
     pub fn new(tets: &[[u32; 4]], positions: &[DVec3], inv_mass: &[f64]) -> Self {
-        let vertices = inv_mass.len().min(positions.len());
-        if vertices == 0 {
-            return Self::default();
+        let vertices = inv_mass.len();
+        let fixed = (0..vertices as u32)
+            .filter(|&v| inv_mass[v as usize] == 0.0)
+            .collect();
+        let usable = positions.len() == vertices
+            && tets
+                .iter()
+                .all(|t| t.iter().all(|&i| (i as usize) < vertices));
+        let empty = Self {
+            fixed,
+            mesh: (vertices, tets.len()),
+            usable,
+            ..Self::default()
+        };
+        if !usable {
+            return empty;
         }
-        let valid = |t: &[u32; 4]| t.iter().all(|&i| (i as usize) < vertices);
+        let movable = |t: &[u32; 4]| t.iter().any(|&i| inv_mass[i as usize] > 0.0);
         let mut corners = vec![0usize; vertices];
-        for t in tets.iter().filter(|t| valid(t)) {
-            if t.iter().any(|&i| inv_mass[i as usize] > 0.0) {
-                for &i in t {
-                    corners[i as usize] += 1;
-                }
+        for t in tets.iter().filter(|t| movable(t)) {
+            for &i in t {
+                corners[i as usize] += 1;
             }
         }
         // the axis of the shortest extent of the movable vertices; vertices in order along it
@@ -97,18 +118,18 @@ impl TetPartition {
             half[v as usize] = 0;
             acc += corners(v);
         }
-        let mut perm: Vec<u32> = (0..vertices as u32)
-            .filter(|&v| half[v as usize] == 0)
-            .collect();
+        // only the vertices of movable tets take part
+        let used = |v: u32, h: u8| corners(v) > 0 && half[v as usize] == h;
+        let mut perm: Vec<u32> = (0..vertices as u32).filter(|&v| used(v, 0)).collect();
         let boundary = perm.len();
-        perm.extend((0..vertices as u32).filter(|&v| half[v as usize] == 1));
+        perm.extend((0..vertices as u32).filter(|&v| used(v, 1)));
         let mut pos = vec![0u32; vertices];
         for (k, &v) in perm.iter().enumerate() {
             pos[v as usize] = k as u32;
         }
         let part = |t: &[u32; 4]| -> u8 {
-            if !valid(t) {
-                return 2;
+            if !movable(t) {
+                return 3;
             }
             let h = half[t[0] as usize];
             if t.iter().all(|&i| half[i as usize] == h) {
@@ -128,13 +149,7 @@ impl TetPartition {
                     continue;
                 }
                 let shift = if p == 1 { boundary as u32 } else { 0 };
-                out.push(t.map(|i| {
-                    if (i as usize) < vertices {
-                        pos[i as usize] - shift
-                    } else {
-                        i
-                    }
-                }));
+                out.push(t.map(|i| pos[i as usize] - shift));
                 ids.push(id as u32);
             }
             if p < 2 {
@@ -147,10 +162,12 @@ impl TetPartition {
             tets: out,
             ids,
             ends,
+            ..empty
         }
     }
 
-    /// The original tet ids in processing order: part 0, part 1, interface.
+    /// The original ids of the movable tets in processing order: part 0, part 1, interface
+    /// (the tets of four fixed vertices are not processed).
     #[must_use]
     pub fn tet_order(&self) -> &[u32] {
         &self.ids
@@ -162,10 +179,10 @@ impl TetPartition {
         self.tets.len() - self.ends[1]
     }
 
-    /// The number of vertices and tets it was built for.
+    /// The number of vertices and tets of the mesh it was built for.
     #[must_use]
     pub fn size(&self) -> (usize, usize) {
-        (self.perm.len(), self.tets.len())
+        self.mesh
     }
 }
 
@@ -180,6 +197,8 @@ pub struct SplitWorkspace {
     outside: Vec<bool>,
     volume: Vec<f64>,
     rest: Vec<f64>,
+    /// For the serial sweep, when a vertex fixed at the partition's build has been freed.
+    serial: ProjectionWorkspace,
 }
 
 /// What a sweep of one part reads and writes (slices of the workspace; vertex indices of
@@ -232,9 +251,7 @@ impl Part<'_> {
             } else {
                 tet_volume(&tet.map(|i| self.x[i as usize]))
             };
-            let p = tet.map(|i| self.x[i as usize]);
-            let w = tet.map(|i| self.inv[i as usize]);
-            let Some(outcome) = project_tet(&p, &w, v, self.rest[t], ph.c, ph.e, ph.mode) else {
+            let Some(target) = violated_bound(v, self.rest[t], ph.c, ph.e) else {
                 self.outside[t] = false;
                 continue;
             };
@@ -243,7 +260,9 @@ impl Part<'_> {
             if ph.first && v <= 0.0 {
                 stats.inverted_before += 1;
             }
-            let Some(mv) = outcome else {
+            let p = tet.map(|i| self.x[i as usize]);
+            let w = tet.map(|i| self.inv[i as usize]);
+            let Some(mv) = project_tet(&p, &w, v, target, self.rest[t], ph.mode) else {
                 continue;
             };
             stats.capped += usize::from(mv.capped);
@@ -260,17 +279,19 @@ impl Part<'_> {
 
 /// [`crate::constraint::project_volumes_with`] on the two parts of `part` at once, then its
 /// interface (module docs): the same bounds, sweeps, statistics and `dx` rule, with the
-/// tets projected in the order [`TetPartition::tet_order`].
+/// tets projected in the order [`TetPartition::tet_order`]. If a vertex fixed when `part` was
+/// built is free now (or `part` could not split `tets`), it runs the serial sweep instead.
 ///
 /// # Panics
 /// If `part` was built for a mesh with another number of vertices or tets than `x`,
-/// `inv_mass` and `rest_volume` (a programming error: build it from the same mesh).
+/// `inv_mass`, `tets` and `rest_volume` (a programming error: build it from the same mesh).
 #[allow(clippy::too_many_arguments)]
 pub fn project_volumes_split(
     ws: &mut SplitWorkspace,
     part: &TetPartition,
     x: &mut [DVec3],
     inv_mass: &[f64],
+    tets: &[[u32; 4]],
     rest_volume: &[f64],
     c: f64,
     e: f64,
@@ -278,14 +299,30 @@ pub fn project_volumes_split(
     max_sweeps: usize,
     dx: Option<&mut [DVec3]>,
 ) -> ProjectionStats {
-    let (nv, nt) = part.size();
+    let (mv, mt) = part.size();
     assert!(
-        x.len() == nv && inv_mass.len() == nv && rest_volume.len() == nt,
-        "TetPartition built for {nv} vertices and {nt} tets, used with {} / {} / {}",
+        x.len() == mv && inv_mass.len() == mv && tets.len() == mt && rest_volume.len() == mt,
+        "TetPartition built for {mv} vertices and {mt} tets, used with {} / {} / {} / {}",
         x.len(),
         inv_mass.len(),
+        tets.len(),
         rest_volume.len()
     );
+    if !part.usable || part.fixed.iter().any(|&v| inv_mass[v as usize] != 0.0) {
+        return project_volumes_with(
+            &mut ws.serial,
+            x,
+            inv_mass,
+            tets,
+            rest_volume,
+            c,
+            e,
+            mode,
+            max_sweeps,
+            dx,
+        );
+    }
+    let (nv, nt) = (part.perm.len(), part.tets.len());
     let mut stats = ProjectionStats::default();
     ws.x.clear();
     ws.x.extend(part.perm.iter().map(|&v| x[v as usize]));
@@ -461,7 +498,10 @@ mod tests {
         let part = TetPartition::new(&tets, &x0, &inv);
         let mut order = part.tet_order().to_vec();
         order.sort_unstable();
-        assert_eq!(order, (0..tets.len() as u32).collect::<Vec<_>>());
+        let movable: Vec<u32> = (0..tets.len() as u32)
+            .filter(|&t| tets[t as usize].iter().any(|&i| inv[i as usize] > 0.0))
+            .collect();
+        assert_eq!(order, movable);
         let [e0, e1] = part.ends;
         assert!(e0 > tets.len() / 3 && e1 - e0 > tets.len() / 3, "{e0} {e1}");
         assert!(
@@ -485,16 +525,26 @@ mod tests {
     /// for bit (positions, displacements, statistics), with one thread or two.
     #[test]
     fn split_projection_equals_the_serial_sweep_in_its_order() {
-        let (x0, inv, tets, rest) = jittered_lattice(10, 5);
+        let (x0, mut inv, tets, rest) = jittered_lattice(10, 5);
         // a milder jitter (30 % of the lattice's): most tets start inside their range and are
         // pushed out by their neighbours' projections, which the skipping must notice
         let x0: Vec<DVec3> = x0
             .iter()
             .map(|p| p.round() + 0.3 * (*p - p.round()))
             .collect();
+        // the first slab of cubes entirely fixed: its tets are left out of the split
+        for (w, p) in inv.iter_mut().zip(&x0) {
+            if p.x.round() <= 1.0 {
+                *w = 0.0;
+            }
+        }
         assert!(tets.len() >= PAR_MIN, "exercise the parallel path");
         let part = TetPartition::new(&tets, &x0, &inv);
-        let order = part.tet_order();
+        // the serial sweep in the split's order, then the (skipped) frozen tets
+        let mut order = part.tet_order().to_vec();
+        let frozen = tets.len() - order.len();
+        assert!(frozen >= 400, "{frozen} frozen tets");
+        order.extend((0..tets.len() as u32).filter(|t| !part.tet_order().contains(t)));
         let otets: Vec<[u32; 4]> = order.iter().map(|&t| tets[t as usize]).collect();
         let orest: Vec<f64> = order.iter().map(|&t| rest[t as usize]).collect();
         for mode in [LambdaSolve::ExactCubic, LambdaSolve::Linearised] {
@@ -523,6 +573,7 @@ mod tests {
                         &part,
                         &mut xb,
                         &inv,
+                        &tets,
                         &rest,
                         0.03,
                         0.02,
@@ -539,5 +590,44 @@ mod tests {
                 assert!(bits(&da) == bits(&db), "{mode:?}, {threads} threads: dx");
             }
         }
+    }
+
+    /// A vertex fixed when the partition was built and freed since: the split cannot know
+    /// its tets, so the serial sweep (in tet-id order) runs instead, bit for bit.
+    #[test]
+    fn a_freed_vertex_falls_back_to_the_serial_sweep() {
+        let (x0, mut inv, tets, rest) = jittered_lattice(6, 8);
+        let part = TetPartition::new(&tets, &x0, &inv);
+        let freed = inv.iter().position(|&w| w == 0.0).expect("a fixed vertex");
+        inv[freed] = 1.0;
+        let mut xa = x0.clone();
+        let sa = project_volumes(
+            &mut xa,
+            &inv,
+            &tets,
+            &rest,
+            0.03,
+            0.03,
+            LambdaSolve::ExactCubic,
+            4,
+            None,
+        );
+        let mut xb = x0.clone();
+        let sb = project_volumes_split(
+            &mut SplitWorkspace::default(),
+            &part,
+            &mut xb,
+            &inv,
+            &tets,
+            &rest,
+            0.03,
+            0.03,
+            LambdaSolve::ExactCubic,
+            4,
+            None,
+        );
+        assert_eq!(sa, sb);
+        assert!(bits(&xa) == bits(&xb));
+        assert!(xb[freed] != x0[freed], "the freed vertex moves");
     }
 }
