@@ -2,7 +2,7 @@
 //! constraint, and what coupling needs (skin surface, velocity changes, external forces).
 
 use crate::assembly::{Assembly, EdgeSpring, RowInputs, TetSpring};
-use crate::constraint::{ProjectionStats, ProjectionWorkspace, project_volumes_with};
+use crate::constraint::ProjectionStats;
 use crate::error::SkinError;
 use crate::forces::tet_volume;
 use crate::layers::{TissueMesh, orient_positive};
@@ -102,10 +102,7 @@ pub struct SkinBody {
     dx: Vec<DVec3>,
     /// The tets' two-way split for the geometric constraint on two threads.
     partition: TetPartition,
-    split_projection: SplitWorkspace,
-    projection: ProjectionWorkspace,
-    /// Tets outside their range in the last step's constraint (chooses split or serial).
-    last_violating: usize,
+    projection: SplitWorkspace,
     inner_target: Option<Vec<DVec3>>,
     time: f64,
     steps: u64,
@@ -313,9 +310,7 @@ impl SkinBody {
             dv: vec![DVec3::ZERO; nd],
             dx: vec![DVec3::ZERO; n],
             partition,
-            split_projection: SplitWorkspace::default(),
-            projection: ProjectionWorkspace::default(),
-            last_violating: 0,
+            projection: SplitWorkspace::switching(SPLIT_MIN_VIOLATING),
             inner_target: None,
             time: 0.0,
             steps: 0,
@@ -585,37 +580,20 @@ impl SkinBody {
         if !self.material.disable_volume_constraint {
             self.dx.fill(DVec3::ZERO);
             let r = self.material.volume_range;
-            // on two threads when the last step had many tets to project (the split's
-            // gathers and joins cost more than they save on a few)
-            stats.projection = if self.last_violating >= SPLIT_MIN_VIOLATING {
-                project_volumes_split(
-                    &mut self.split_projection,
-                    &self.partition,
-                    &mut self.x,
-                    &self.inv_mass,
-                    &self.mesh.tets,
-                    &self.tet_rest,
-                    r.compression,
-                    r.expansion,
-                    self.material.lambda_solve,
-                    self.material.constraint_sweeps,
-                    Some(&mut self.dx),
-                )
-            } else {
-                project_volumes_with(
-                    &mut self.projection,
-                    &mut self.x,
-                    &self.inv_mass,
-                    &self.mesh.tets,
-                    &self.tet_rest,
-                    r.compression,
-                    r.expansion,
-                    self.material.lambda_solve,
-                    self.material.constraint_sweeps,
-                    Some(&mut self.dx),
-                )
-            };
-            self.last_violating = stats.projection.violating;
+            // on two threads after a step with many tets to project (SPLIT_MIN_VIOLATING)
+            stats.projection = project_volumes_split(
+                &mut self.projection,
+                &self.partition,
+                &mut self.x,
+                &self.inv_mass,
+                &self.mesh.tets,
+                &self.tet_rest,
+                r.compression,
+                r.expansion,
+                self.material.lambda_solve,
+                self.material.constraint_sweeps,
+                Some(&mut self.dx),
+            );
             // velocities follow the projected positions (PBD rule): v += Δx / h
             if stats.projection.violating > 0 {
                 for &gi in &self.dofs {

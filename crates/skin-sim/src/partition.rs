@@ -197,8 +197,25 @@ pub struct SplitWorkspace {
     outside: Vec<bool>,
     volume: Vec<f64>,
     rest: Vec<f64>,
-    /// For the serial sweep, when a vertex fixed at the partition's build has been freed.
+    /// For the serial sweep (see [`project_volumes_split`]).
     serial: ProjectionWorkspace,
+    /// Split only after a call that met at least this many violating tets (0: always).
+    min_violating: usize,
+    /// Violating tets the last call met.
+    last_violating: usize,
+}
+
+impl SplitWorkspace {
+    /// A workspace whose calls run the serial sweep unless the previous call met at least
+    /// `min_violating` tets outside their range (with a few, the split's gathers and joins
+    /// cost more than they save). [`SplitWorkspace::default`] always splits.
+    #[must_use]
+    pub fn switching(min_violating: usize) -> Self {
+        Self {
+            min_violating,
+            ..Self::default()
+        }
+    }
 }
 
 /// What a sweep of one part reads and writes (slices of the workspace; vertex indices of
@@ -279,8 +296,9 @@ impl Part<'_> {
 
 /// [`crate::constraint::project_volumes_with`] on the two parts of `part` at once, then its
 /// interface (module docs): the same bounds, sweeps, statistics and `dx` rule, with the
-/// tets projected in the order [`TetPartition::tet_order`]. If a vertex fixed when `part` was
-/// built is free now (or `part` could not split `tets`), it runs the serial sweep instead.
+/// tets projected in the order [`TetPartition::tet_order`]. It runs the serial sweep (tet-id
+/// order) instead if the workspace says so ([`SplitWorkspace::switching`]), if a vertex fixed
+/// when `part` was built is free now, or if `part` could not split `tets`.
 ///
 /// # Panics
 /// If `part` was built for a mesh with another number of vertices or tets than `x`,
@@ -308,8 +326,11 @@ pub fn project_volumes_split(
         tets.len(),
         rest_volume.len()
     );
-    if !part.usable || part.fixed.iter().any(|&v| inv_mass[v as usize] != 0.0) {
-        return project_volumes_with(
+    if !part.usable
+        || ws.last_violating < ws.min_violating
+        || part.fixed.iter().any(|&v| inv_mass[v as usize] != 0.0)
+    {
+        let stats = project_volumes_with(
             &mut ws.serial,
             x,
             inv_mass,
@@ -321,6 +342,8 @@ pub fn project_volumes_split(
             max_sweeps,
             dx,
         );
+        ws.last_violating = stats.violating;
+        return stats;
     }
     let (nv, nt) = (part.perm.len(), part.tets.len());
     let mut stats = ProjectionStats::default();
@@ -479,6 +502,7 @@ pub fn project_volumes_split(
             acc[v as usize] += ws.dx[k];
         }
     }
+    ws.last_violating = stats.violating;
     stats
 }
 
@@ -629,5 +653,65 @@ mod tests {
         assert_eq!(sa, sb);
         assert!(bits(&xa) == bits(&xb));
         assert!(xb[freed] != x0[freed], "the freed vertex moves");
+    }
+
+    /// A switching workspace sweeps serially (tet-id order) until a call meets enough
+    /// violating tets, then splits (the partition's order).
+    #[test]
+    fn a_switching_workspace_splits_after_a_call_with_many_violations() {
+        let (x0, inv, tets, rest) = jittered_lattice(6, 9);
+        let part = TetPartition::new(&tets, &x0, &inv);
+        let run = |ws: &mut SplitWorkspace| {
+            let mut x = x0.clone();
+            let st = project_volumes_split(
+                ws,
+                &part,
+                &mut x,
+                &inv,
+                &tets,
+                &rest,
+                0.03,
+                0.03,
+                LambdaSolve::ExactCubic,
+                4,
+                None,
+            );
+            (st, bits(&x))
+        };
+        let (split, split_x) = run(&mut SplitWorkspace::default());
+        let mut serial_x = x0.clone();
+        let serial = project_volumes(
+            &mut serial_x,
+            &inv,
+            &tets,
+            &rest,
+            0.03,
+            0.03,
+            LambdaSolve::ExactCubic,
+            4,
+            None,
+        );
+        assert!(
+            split_x != bits(&serial_x),
+            "the two orders differ on this lattice"
+        );
+        let mut ws = SplitWorkspace::switching(serial.violating);
+        assert_eq!(
+            run(&mut ws),
+            (serial, bits(&serial_x)),
+            "first call: serial"
+        );
+        assert_eq!(
+            run(&mut ws),
+            (split, split_x),
+            "after enough violations: split"
+        );
+        let mut ws = SplitWorkspace::switching(serial.violating + 1);
+        run(&mut ws);
+        assert_eq!(
+            run(&mut ws).1,
+            bits(&serial_x),
+            "too few violations: serial again"
+        );
     }
 }
