@@ -241,15 +241,28 @@ fn resolve(
     jn
 }
 
+/// Buffers of [`exchange`], kept between exchanges so that they do not allocate. After an
+/// exchange, `vertex_hits[i]` is cloth vertex `i`'s query at `vertex_x[i]`, its position
+/// before the exchange's corrections ([`max_penetration_after`] reuses them).
+#[derive(Clone, Debug, Default)]
+pub struct ExchangeScratch {
+    /// Each cloth vertex's DPH query at `vertex_x`.
+    pub vertex_hits: Vec<Option<SurfaceHit>>,
+    /// The cloth vertices' positions when `vertex_hits` were queried.
+    pub vertex_x: Vec<DVec3>,
+    points: Vec<DVec3>,
+    point_hits: Vec<Option<SurfaceHit>>,
+    moved: Vec<u32>,
+    moved_x: Vec<DVec3>,
+}
+
 /// Runs the exchange for every cloth vertex and subdivision point against `dph`.
-/// `hits` is scratch for the batched (parallel) queries.
 pub fn exchange(
     dph: &Dph,
     skin: &mut SkinSurface,
     mut cloth: ClothSide<'_>,
     p: &ContactParams,
-    hits: &mut Vec<Option<SurfaceHit>>,
-    points: &mut Vec<DVec3>,
+    scratch: &mut ExchangeScratch,
 ) -> ExchangeStats {
     let ntri = dph.triangle_count();
     skin.force.clear();
@@ -261,9 +274,18 @@ pub fn exchange(
     };
     let tris = dph.triangles().to_vec();
     // vertices
-    dph.query_batch(cloth.x, hits);
+    let ExchangeScratch {
+        vertex_hits,
+        vertex_x,
+        points,
+        point_hits,
+        ..
+    } = scratch;
+    vertex_x.clear();
+    vertex_x.extend_from_slice(cloth.x);
+    dph.query_batch(cloth.x, vertex_hits);
     for i in 0..cloth.x.len() {
-        let Some(hit) = hits[i] else { continue };
+        let Some(hit) = vertex_hits[i] else { continue };
         if hit.signed_distance >= p.thickness {
             continue;
         }
@@ -293,8 +315,8 @@ pub fn exchange(
                 points.push(w[0] * a + w[1] * b + w[2] * c);
             }
         }
-        dph.query_batch(points, hits);
-        for (k, hit) in hits.iter().enumerate() {
+        dph.query_batch(points, point_hits);
+        for (k, hit) in point_hits.iter().enumerate() {
             let Some(mut hit) = *hit else { continue };
             let t = cloth.triangles[k / lattice.len()];
             let w = lattice[k % lattice.len()];
@@ -402,6 +424,36 @@ pub fn contact_reactions(
 #[must_use]
 pub fn max_penetration(dph: &Dph, x: &[DVec3], hits: &mut Vec<Option<SurfaceHit>>) -> f64 {
     dph.query_batch(x, hits);
+    deepest(hits)
+}
+
+/// [`max_penetration`] at `x` after an [`exchange`] against the same `dph`: only the vertices
+/// that moved since their query in the exchange are queried again (a query is a function of
+/// the point, so the result is the same as querying all). On return `scratch.vertex_hits`
+/// holds every vertex's query at `x`.
+#[must_use]
+pub fn max_penetration_after(dph: &Dph, x: &[DVec3], scratch: &mut ExchangeScratch) -> f64 {
+    let s = scratch;
+    if s.vertex_x.len() != x.len() || s.vertex_hits.len() != x.len() {
+        return max_penetration(dph, x, &mut s.vertex_hits);
+    }
+    let same =
+        |p: DVec3, q: DVec3| p.to_array().map(f64::to_bits) == q.to_array().map(f64::to_bits);
+    s.moved.clear();
+    s.moved
+        .extend((0..x.len() as u32).filter(|&i| !same(x[i as usize], s.vertex_x[i as usize])));
+    s.moved_x.clear();
+    s.moved_x.extend(s.moved.iter().map(|&i| x[i as usize]));
+    dph.query_batch(&s.moved_x, &mut s.point_hits);
+    for (&i, h) in s.moved.iter().zip(&s.point_hits) {
+        s.vertex_hits[i as usize] = *h;
+    }
+    s.vertex_x.copy_from_slice(x);
+    deepest(&s.vertex_hits)
+}
+
+/// The deepest `−signed_distance` (≥ 0) among `hits`.
+fn deepest(hits: &[Option<SurfaceHit>]) -> f64 {
     hits.iter()
         .flatten()
         .map(|h| (-h.signed_distance).max(0.0))
@@ -475,7 +527,7 @@ mod tests {
                 fit_in_friction: false,
                 contact_constraints: true,
             };
-            let (mut h, mut pts) = (Vec::new(), Vec::new());
+            let mut scratch = ExchangeScratch::default();
             let st = exchange(
                 &dph,
                 &mut skin,
@@ -488,8 +540,7 @@ mod tests {
                     dt: 1.0 / 60.0,
                 },
                 &params,
-                &mut h,
-                &mut pts,
+                &mut scratch,
             );
             assert!(st.impulses > 0);
             let p1 = momentum(&skin, &v, &inv);
@@ -499,6 +550,14 @@ mod tests {
                 let hit = dph.query(x[i]).expect("hit");
                 assert!((hit.signed_distance - 0.001).abs() < 1e-12 || hit.signed_distance > 0.001);
             }
+            // the incremental penetration check (moved vertices re-queried) is the full one
+            let moved = (0..3).filter(|&i| x[i] != scratch.vertex_x[i]).count();
+            assert!(moved > 0, "the correction moved vertices");
+            let mut fresh = Vec::new();
+            let full = max_penetration(&dph, &x, &mut fresh);
+            assert_eq!(max_penetration_after(&dph, &x, &mut scratch), full);
+            assert_eq!(scratch.vertex_hits, fresh);
+            assert_eq!(scratch.vertex_x, x);
         }
     }
 
@@ -545,7 +604,7 @@ mod tests {
             fit_in_friction: false,
             contact_constraints: true,
         };
-        let (mut h, mut pts) = (Vec::new(), Vec::new());
+        let mut scratch = ExchangeScratch::default();
         exchange(
             &dph,
             &mut skin,
@@ -558,8 +617,7 @@ mod tests {
                 dt: 1.0 / 60.0,
             },
             &params,
-            &mut h,
-            &mut pts,
+            &mut scratch,
         );
         let d = dph.query(mid(&x)).expect("hit").signed_distance;
         assert!(
@@ -581,7 +639,7 @@ mod tests {
             fit_in_friction: false,
             contact_constraints: true,
         };
-        let (mut h, mut pts) = (Vec::new(), Vec::new());
+        let mut scratch = ExchangeScratch::default();
         let hit = dph.query(x[0]).expect("hit");
         exchange(
             &dph,
@@ -595,8 +653,7 @@ mod tests {
                 dt: 1.0 / 60.0,
             },
             &params,
-            &mut h,
-            &mut pts,
+            &mut scratch,
         );
         let t = dph.triangles()[hit.triangle as usize];
         let vs: DVec3 = (0..3)
@@ -628,7 +685,7 @@ mod tests {
                 fit_in_friction: false,
                 contact_constraints: true,
             };
-            let (mut h, mut pts) = (Vec::new(), Vec::new());
+            let mut scratch = ExchangeScratch::default();
             exchange(
                 &dph,
                 &mut skin,
@@ -641,8 +698,7 @@ mod tests {
                     dt: 1.0 / 60.0,
                 },
                 &params,
-                &mut h,
-                &mut pts,
+                &mut scratch,
             );
             assert!(v[0].y.abs() < 1e-15);
             assert_eq!(v[0].x.abs() < 1e-12, sticks, "μ = {mu}: vt = {}", v[0].x);

@@ -16,7 +16,7 @@ pub mod exchange;
 pub mod stepper;
 
 pub use dph::{Dph, PrismBand, SurfaceHit};
-pub use exchange::{ContactParams, ExchangeStats};
+pub use exchange::{ContactParams, ExchangeScratch, ExchangeStats};
 pub use stepper::{CoupledStepStats, CoupledStepper, CouplingError};
 
 /// The Distance Prism Hierarchy under its descriptive name.

@@ -16,7 +16,8 @@
 
 use crate::dph::{Dph, DphError, PrismBand, SurfaceHit};
 use crate::exchange::{
-    ClothSide, ContactParams, SkinSurface, contact_reactions, exchange, max_penetration,
+    ClothSide, ContactParams, ExchangeScratch, SkinSurface, contact_reactions, exchange,
+    max_penetration_after,
 };
 use cloth_sim::{Cloth, ContactHold};
 use crossbeam_channel::{Receiver, Sender, unbounded};
@@ -626,8 +627,7 @@ fn cloth_worker(
     rx: Receiver<ClothCmd>,
     tx: Sender<ClothReply>,
 ) {
-    let mut hits: Vec<Option<SurfaceHit>> = Vec::new();
-    let mut points: Vec<DVec3> = Vec::new();
+    let mut scratch = ExchangeScratch::default();
     let inv_mass: Vec<f64> = (0..cloth.x.len())
         .map(|i| {
             if cloth.is_pinned(i) || cloth.mass[i] <= 0.0 {
@@ -683,8 +683,7 @@ fn cloth_worker(
                             dt,
                         },
                         &step_params,
-                        &mut hits,
-                        &mut points,
+                        &mut scratch,
                     );
                     let mut stats = stats;
                     let g = cloth.params().gravity;
@@ -705,11 +704,11 @@ fn cloth_worker(
                         &mut surface,
                         &mut cloth_load,
                     );
-                    let penetration = max_penetration(&dph, &cloth.x, &mut hits);
+                    let penetration = max_penetration_after(&dph, &cloth.x, &mut scratch);
                     if params.contact_constraints {
                         hold_pressing_vertices(
                             HoldInputs {
-                                hits: &hits,
+                                hits: &scratch.vertex_hits,
                                 force: &force,
                                 inv_mass: &inv_mass,
                                 cloth_v: &cloth.v,
