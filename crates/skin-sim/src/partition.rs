@@ -13,6 +13,7 @@
 //! 0 and then part 1: the result is that of a serial sweep in the order part 0, part 1,
 //! interface (each in id order), bit for bit, whatever the thread count (tested against
 //! exactly that serial sweep). Only the order differs from the plain sweep in id order.
+//! Tets of four fixed vertices are left out, as the serial sweep skips them.
 //!
 //! The vertices are renumbered so that each half is a contiguous range (positions are
 //! gathered into that order on entry and scattered back on exit), which lets the two halves
@@ -38,7 +39,8 @@ const PAR_MIN: usize = 4096;
 /// The two-way split of a tet mesh (module docs), built once per mesh.
 #[derive(Clone, Debug, Default)]
 pub struct TetPartition {
-    /// Original vertex at each renumbered position: half 0 is `..boundary`, half 1 the rest.
+    /// Original vertex at each renumbered position (the vertices of movable tets only): half
+    /// 0 is `..boundary`, half 1 the rest.
     perm: Vec<u32>,
     boundary: usize,
     /// Tets in processing order: part 0 (renumbered vertices), part 1 (renumbered, minus
