@@ -517,6 +517,49 @@ mod tests {
         x.iter().map(|p| p.to_array().map(f64::to_bits)).collect()
     }
 
+    type Lattice = (Vec<DVec3>, Vec<f64>, Vec<[u32; 4]>, Vec<f64>);
+
+    /// The serial sweep (±3 %, exact cubic, 4 sweeps) from the lattice's positions: its
+    /// statistics and the positions' bits.
+    fn serial((x0, inv, tets, rest): &Lattice) -> (ProjectionStats, Vec<[u64; 3]>) {
+        let mut x = x0.clone();
+        let st = project_volumes(
+            &mut x,
+            inv,
+            tets,
+            rest,
+            0.03,
+            0.03,
+            LambdaSolve::ExactCubic,
+            4,
+            None,
+        );
+        (st, bits(&x))
+    }
+
+    /// [`serial`] through [`project_volumes_split`] with `ws` and `part`.
+    fn split(
+        ws: &mut SplitWorkspace,
+        part: &TetPartition,
+        (x0, inv, tets, rest): &Lattice,
+    ) -> (ProjectionStats, Vec<[u64; 3]>) {
+        let mut x = x0.clone();
+        let st = project_volumes_split(
+            ws,
+            part,
+            &mut x,
+            inv,
+            tets,
+            rest,
+            0.03,
+            0.03,
+            LambdaSolve::ExactCubic,
+            4,
+            None,
+        );
+        (st, bits(&x))
+    }
+
     /// Parts 0 and 1 share no vertex, every tet is in exactly one place, and the cut is small.
     #[test]
     fn parts_are_disjoint_and_the_interface_is_small() {
@@ -622,97 +665,50 @@ mod tests {
     /// its tets, so the serial sweep (in tet-id order) runs instead, bit for bit.
     #[test]
     fn a_freed_vertex_falls_back_to_the_serial_sweep() {
-        let (x0, mut inv, tets, rest) = jittered_lattice(6, 8);
-        let part = TetPartition::new(&tets, &x0, &inv);
-        let freed = inv.iter().position(|&w| w == 0.0).expect("a fixed vertex");
-        inv[freed] = 1.0;
-        let mut xa = x0.clone();
-        let sa = project_volumes(
-            &mut xa,
-            &inv,
-            &tets,
-            &rest,
-            0.03,
-            0.03,
-            LambdaSolve::ExactCubic,
-            4,
-            None,
-        );
-        let mut xb = x0.clone();
-        let sb = project_volumes_split(
-            &mut SplitWorkspace::default(),
-            &part,
-            &mut xb,
-            &inv,
-            &tets,
-            &rest,
-            0.03,
-            0.03,
-            LambdaSolve::ExactCubic,
-            4,
-            None,
-        );
+        let mut lat = jittered_lattice(6, 8);
+        let part = TetPartition::new(&lat.2, &lat.0, &lat.1);
+        let freed = lat
+            .1
+            .iter()
+            .position(|&w| w == 0.0)
+            .expect("a fixed vertex");
+        lat.1[freed] = 1.0;
+        let (sa, xa) = serial(&lat);
+        let (sb, xb) = split(&mut SplitWorkspace::default(), &part, &lat);
         assert_eq!(sa, sb);
-        assert!(bits(&xa) == bits(&xb));
-        assert!(xb[freed] != x0[freed], "the freed vertex moves");
+        assert!(xa == xb);
+        assert!(xb[freed] != bits(&lat.0)[freed], "the freed vertex moves");
     }
 
     /// A switching workspace sweeps serially (tet-id order) until a call meets enough
     /// violating tets, then splits (the partition's order).
     #[test]
     fn a_switching_workspace_splits_after_a_call_with_many_violations() {
-        let (x0, inv, tets, rest) = jittered_lattice(6, 9);
-        let part = TetPartition::new(&tets, &x0, &inv);
-        let run = |ws: &mut SplitWorkspace| {
-            let mut x = x0.clone();
-            let st = project_volumes_split(
-                ws,
-                &part,
-                &mut x,
-                &inv,
-                &tets,
-                &rest,
-                0.03,
-                0.03,
-                LambdaSolve::ExactCubic,
-                4,
-                None,
-            );
-            (st, bits(&x))
-        };
-        let (split, split_x) = run(&mut SplitWorkspace::default());
-        let mut serial_x = x0.clone();
-        let serial = project_volumes(
-            &mut serial_x,
-            &inv,
-            &tets,
-            &rest,
-            0.03,
-            0.03,
-            LambdaSolve::ExactCubic,
-            4,
-            None,
-        );
+        let lat = jittered_lattice(6, 9);
+        let part = TetPartition::new(&lat.2, &lat.0, &lat.1);
+        let split_run = split(&mut SplitWorkspace::default(), &part, &lat);
+        let serial_run = serial(&lat);
         assert!(
-            split_x != bits(&serial_x),
+            split_run.1 != serial_run.1,
             "the two orders differ on this lattice"
         );
-        let mut ws = SplitWorkspace::switching(serial.violating);
+        let violating = serial_run.0.violating;
+        let mut ws = SplitWorkspace::switching(violating);
         assert_eq!(
-            run(&mut ws),
-            (serial, bits(&serial_x)),
+            split(&mut ws, &part, &lat),
+            serial_run,
             "first call: serial"
         );
         assert_eq!(
-            run(&mut ws),
-            (split, split_x),
+            split(&mut ws, &part, &lat),
+            split_run,
             "after enough violations: split"
         );
-        let mut ws = SplitWorkspace::switching(serial.violating + 1);
-        run(&mut ws);
+        let mut ws = SplitWorkspace::switching(violating + 1);
+        let _ = split(&mut ws, &part, &lat);
         assert_eq!(
-            run(&mut ws).1,
-            bits(&serial_x),
+            split(&mut ws, &part, &lat),
+            serial_run,
             "too few violations: serial again"
         );
     }
