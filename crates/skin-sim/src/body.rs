@@ -95,6 +95,12 @@ pub struct SkinBody {
     weights: Vec<f64>,
     dist: Vec<f64>,
     heap: BinaryHeap<Item>,
+    /// The deformed surface vertices that seeded `weights` (in discovery order; `None`
+    /// before the first step), and this step's (scratch).
+    bulge_seeds: Option<Vec<u32>>,
+    seeds_now: Vec<u32>,
+    /// The vertices of `boundary`, each once, in order of first appearance.
+    boundary_vertices: Vec<u32>,
     grad: Vec<DVec3>,
     system: ImplicitSystem,
     /// Δv of the last step
@@ -273,6 +279,16 @@ impl SkinBody {
         }
         let adj: Vec<u32> = nbrs.iter().map(|&(_, b)| b).collect();
         let x = mesh.positions.clone();
+        let boundary_vertices = {
+            let mut seen = vec![false; n];
+            let mut list = Vec::new();
+            for &i in boundary.iter().flatten() {
+                if !std::mem::replace(&mut seen[i as usize], true) {
+                    list.push(i);
+                }
+            }
+            list
+        };
         let nd = dofs.len();
         let partition = TetPartition::new(&mesh.tets, &mesh.positions, &inv_mass);
         Ok(Self {
@@ -306,6 +322,9 @@ impl SkinBody {
             weights: vec![0.0; n],
             dist: vec![f64::INFINITY; n],
             heap: BinaryHeap::with_capacity(n),
+            bulge_seeds: None,
+            seeds_now: Vec::new(),
+            boundary_vertices,
             grad: vec![DVec3::ZERO; n],
             dv: vec![DVec3::ZERO; nd],
             dx: vec![DVec3::ZERO; n],
@@ -464,22 +483,31 @@ impl SkinBody {
     }
 
     /// Weights of the whole-object volume force: 1 at deformed skin vertices, falling to 0 at
-    /// geodesic (edge-path) distance `bulge_radius` (Hong et al. 2006).
+    /// geodesic (edge-path) distance `bulge_radius` (Hong et al. 2006). The distances are
+    /// measured on the rest shape, so the weights depend only on which vertices are deformed:
+    /// when that set (in discovery order) is the last step's, the last weights are kept
+    /// (the same numbers bit for bit) and the Dijkstra search is skipped.
     fn update_bulge_weights(&mut self) {
         let r = self.material.bulge_radius;
         let thr = self.material.bulge_threshold;
+        // seeds in discovery order (each once)
+        let seeds = &mut self.seeds_now;
+        seeds.clear();
+        let thr2 = thr * thr;
+        seeds.extend(self.boundary_vertices.iter().copied().filter(|&i| {
+            let iu = i as usize;
+            self.x[iu].distance_squared(self.mesh.positions[iu]) > thr2
+        }));
+        if self.bulge_seeds.as_ref() == Some(&*seeds) {
+            return;
+        }
         self.weights.fill(0.0);
         self.dist.fill(f64::INFINITY);
         let heap = &mut self.heap;
         heap.clear();
-        for f in &self.boundary {
-            for &i in f {
-                let iu = i as usize;
-                if self.dist[iu] > 0.0 && self.x[iu].distance(self.mesh.positions[iu]) > thr {
-                    self.dist[iu] = 0.0;
-                    heap.push(Item(0.0, i));
-                }
-            }
+        for &i in seeds.iter() {
+            self.dist[i as usize] = 0.0;
+            heap.push(Item(0.0, i));
         }
         while let Some(Item(d, i)) = heap.pop() {
             let iu = i as usize;
@@ -497,6 +525,13 @@ impl SkinBody {
                 }
             }
         }
+        match &mut self.bulge_seeds {
+            Some(prev) => {
+                prev.clear();
+                prev.extend_from_slice(seeds);
+            }
+            None => self.bulge_seeds = Some(seeds.clone()),
+        }
     }
 
     /// Whole-object volume force (eqs. 1, 4, 5) with bulge weights into `self.grad`
@@ -507,8 +542,8 @@ impl SkinBody {
     /// mode (a scalar Sherman–Morrison step). Without it the mode is unstable at dt = 1/60 on
     /// large bodies (λ·h² ≈ 10 on a torso).
     fn global_volume_forces(&mut self, h: f64) -> f64 {
-        crate::forces::enclosed_volume_gradient(&self.x, &self.boundary, &mut self.grad);
-        let vol = crate::forces::enclosed_volume(&self.x, &self.boundary);
+        let vol =
+            crate::forces::enclosed_volume_with_gradient(&self.x, &self.boundary, &mut self.grad);
         if self.global_k == 0.0 {
             self.grad.fill(DVec3::ZERO);
             return vol;

@@ -238,13 +238,24 @@ pub fn enclosed_volume(x: &[DVec3], faces: &[[u32; 3]]) -> f64 {
 /// Gradient of [`enclosed_volume`] accumulated into `grad` (indexed like `x`):
 /// `∂V/∂x_a = Σ_{faces (a,b,c)} (x_b × x_c)/6`.
 pub fn enclosed_volume_gradient(x: &[DVec3], faces: &[[u32; 3]], grad: &mut [DVec3]) {
+    enclosed_volume_with_gradient(x, faces, grad);
+}
+
+/// [`enclosed_volume`] and its gradient (into `grad`, indexed like `x`) in one pass over the
+/// faces: `V = Σ x_a·(x_b × x_c)/6`, the same volume as [`enclosed_volume`] up to rounding.
+pub fn enclosed_volume_with_gradient(x: &[DVec3], faces: &[[u32; 3]], grad: &mut [DVec3]) -> f64 {
+    const SIXTH: f64 = 1.0 / 6.0;
     grad.fill(DVec3::ZERO);
+    let mut v = 0.0;
     for f in faces {
         let [a, b, c] = f.map(|i| x[i as usize]);
-        grad[f[0] as usize] += b.cross(c) / 6.0;
-        grad[f[1] as usize] += c.cross(a) / 6.0;
-        grad[f[2] as usize] += a.cross(b) / 6.0;
+        let bc = b.cross(c);
+        v += a.dot(bc);
+        grad[f[0] as usize] += SIXTH * bc;
+        grad[f[1] as usize] += SIXTH * c.cross(a);
+        grad[f[2] as usize] += SIXTH * a.cross(b);
     }
+    v * SIXTH
 }
 
 #[cfg(test)]
@@ -460,6 +471,9 @@ mod tests {
         assert!((v - 4.0 / 3.0).abs() < 1e-12, "octahedron volume {v}");
         let mut g = vec![DVec3::ZERO; 6];
         enclosed_volume_gradient(&x, &faces, &mut g);
+        let mut g2 = vec![DVec3::ZERO; x.len()];
+        let v2 = enclosed_volume_with_gradient(&x, &faces, &mut g2);
+        assert!((v2 - v).abs() <= 1e-12 * v.abs(), "{v2} vs {v}");
         for a in 0..6 {
             for c in 0..3 {
                 let (mut xp, mut xm) = (x.clone(), x.clone());
