@@ -302,10 +302,28 @@ impl Dph {
             *packet_origin = (all.min + all.max) * 0.5;
         }
 
-        // 5. Inner nodes in reverse depth-first order: children before parents; the
-        // packets of the leaf slots on the way.
+        // 5. The leaf slots' boxes and packet planes (each node's own, in parallel), then the
+        // inner slots in reverse depth-first order: children before parents.
+        let origin = *packet_origin;
+        if leaves.len() >= PAR_MIN {
+            // nodes with a leaf slot own consecutive packets, in node order
+            let cut = nodes.len() / 2;
+            let first_packet = nodes[cut..]
+                .iter()
+                .find(|n| n.packet != NONE)
+                .map_or(packets.len(), |n| n.packet as usize);
+            let (n0, n1) = nodes.split_at_mut(cut);
+            let (p0, p1) = packets.split_at_mut(first_packet);
+            let leaves = &*leaves;
+            rayon::join(
+                || refit_leaf_slots(n0, p0, 0, leaves, leaf_boxes, origin),
+                || refit_leaf_slots(n1, p1, first_packet, leaves, leaf_boxes, origin),
+            );
+        } else {
+            refit_leaf_slots(nodes, packets, 0, leaves, leaf_boxes, origin);
+        }
         for i in (0..nodes.len()).rev() {
-            refit_node(nodes, packets, leaves, leaf_boxes, *packet_origin, i);
+            refit_inner_slots(nodes, i);
         }
         // 6. The root box and the limits of the packet filter.
         self.update_root();
@@ -370,6 +388,49 @@ fn refit_node(
                 node.min[a][k] = lo[a];
                 node.max[a][k] = hi[a];
             }
+        }
+    }
+}
+
+/// The boxes and packet planes of the leaf slots of `nodes`, whose packets are `packets`
+/// (the first one numbered `first_packet`).
+fn refit_leaf_slots(
+    nodes: &mut [Node],
+    packets: &mut [Packet],
+    first_packet: usize,
+    leaves: &[Leaf],
+    leaf_boxes: &[Aabb],
+    origin: DVec3,
+) {
+    for node in nodes.iter_mut().filter(|n| n.leaf_mask != 0) {
+        let packet = &mut packets[node.packet as usize - first_packet];
+        let mut m = node.leaf_mask;
+        while m != 0 {
+            let k = m.trailing_zeros() as usize;
+            m &= m - 1;
+            let li = (node.child[k] & !LEAF) as usize;
+            node.set_slot_box(k, leaf_boxes[li]);
+            let leaf = &leaves[li];
+            packet.set_plane(0, k, &leaf.face, origin);
+            for (j, side) in leaf.sides.iter().enumerate() {
+                packet.set_plane(j + 1, k, side, origin);
+            }
+        }
+    }
+}
+
+/// Node `i`'s inner slot boxes from its children's slots (which must be current).
+fn refit_inner_slots(nodes: &mut [Node], i: usize) {
+    for k in 0..WIDTH {
+        let c = nodes[i].child[k];
+        if c == NONE || c & LEAF != 0 {
+            continue;
+        }
+        let [lo, hi] = nodes[c as usize].union_f32();
+        let node = &mut nodes[i];
+        for a in 0..3 {
+            node.min[a][k] = lo[a];
+            node.max[a][k] = hi[a];
         }
     }
 }
