@@ -254,6 +254,60 @@ pub struct ExchangeScratch {
     point_hits: Vec<Option<SurfaceHit>>,
     moved: Vec<u32>,
     moved_x: Vec<DVec3>,
+    subdivision: SubdivisionPoints,
+}
+
+/// The subdivision points of the cloth triangles, each once. A point on an edge belongs to
+/// both triangles of the edge: they weight the same two vertices by the same two numbers
+/// (the third weight is exactly 0), so either computes the same coordinates bit for bit
+/// (`w₀a + w₁b + 0·c` and `w₁b + w₀a` are equal: addition commutes, `x + 0 = x`), and one
+/// query serves both. An interior point is its triangle's own.
+#[derive(Clone, Debug, Default)]
+struct SubdivisionPoints {
+    level: Option<u32>,
+    triangles: Vec<[u32; 3]>,
+    /// Per (triangle, lattice point), triangle-major: its index into the unique points.
+    index: Vec<u32>,
+    /// Per unique point: the (triangle, lattice point) whose weights compute it.
+    source: Vec<(u32, u32)>,
+}
+
+impl SubdivisionPoints {
+    /// Rebuilds the tables if the triangles or the level changed.
+    fn update(&mut self, triangles: &[[u32; 3]], level: u32, lattice: &[[f64; 3]]) {
+        if self.level == Some(level) && self.triangles == triangles {
+            return;
+        }
+        self.level = Some(level);
+        self.triangles = triangles.to_vec();
+        self.index.clear();
+        self.source.clear();
+        let mut on_edge: std::collections::HashMap<(u32, u32, u64), u32> =
+            std::collections::HashMap::new();
+        for (t, tri) in triangles.iter().enumerate() {
+            for (k, w) in lattice.iter().enumerate() {
+                let mut fresh = || {
+                    self.source.push((t as u32, k as u32));
+                    (self.source.len() - 1) as u32
+                };
+                let zeros = w.iter().filter(|&&x| x == 0.0).count();
+                let id = match w.iter().position(|&x| x == 0.0) {
+                    Some(z) if zeros == 1 => {
+                        // the edge's vertices, keyed by the lower vertex id and its weight
+                        let (qa, qb) = ((z + 1) % 3, (z + 2) % 3);
+                        let key = if tri[qa] < tri[qb] {
+                            (tri[qa], tri[qb], w[qa].to_bits())
+                        } else {
+                            (tri[qb], tri[qa], w[qb].to_bits())
+                        };
+                        *on_edge.entry(key).or_insert_with(fresh)
+                    }
+                    _ => fresh(),
+                };
+                self.index.push(id);
+            }
+        }
+    }
 }
 
 /// Runs the exchange for every cloth vertex and subdivision point against `dph`.
@@ -279,6 +333,7 @@ pub fn exchange(
         vertex_x,
         points,
         point_hits,
+        subdivision,
         ..
     } = scratch;
     vertex_x.clear();
@@ -308,16 +363,20 @@ pub fn exchange(
     // subdivision points
     let lattice = subdivision_weights(p.subdivision);
     if !lattice.is_empty() {
+        // each point once (an edge's points serve both its triangles)
+        subdivision.update(cloth.triangles, p.subdivision, &lattice);
         points.clear();
-        for t in cloth.triangles {
-            let [a, b, c] = t.map(|i| cloth.x[i as usize]);
-            for w in &lattice {
-                points.push(w[0] * a + w[1] * b + w[2] * c);
-            }
-        }
+        points.extend(subdivision.source.iter().map(|&(t, k)| {
+            let [a, b, c] = cloth.triangles[t as usize].map(|i| cloth.x[i as usize]);
+            let w = lattice[k as usize];
+            w[0] * a + w[1] * b + w[2] * c
+        }));
         dph.query_batch(points, point_hits);
-        for (k, hit) in point_hits.iter().enumerate() {
-            let Some(mut hit) = *hit else { continue };
+        for (k, &u) in subdivision.index.iter().enumerate() {
+            let u = u as usize;
+            let Some(mut hit) = point_hits[u] else {
+                continue;
+            };
             let t = cloth.triangles[k / lattice.len()];
             let w = lattice[k % lattice.len()];
             // The queries ran on the points before this loop's corrections: an edge midpoint is
@@ -325,7 +384,7 @@ pub fn exchange(
             // neighbours share. Take the depth from where the point is now (along the same
             // skin normal), so each is corrected once, not up to a dozen times.
             let now: DVec3 = (0..3).map(|q| w[q] * cloth.x[t[q] as usize]).sum();
-            hit.signed_distance += (now - points[k]).dot(hit.normal);
+            hit.signed_distance += (now - points[u]).dot(hit.normal);
             if hit.signed_distance >= p.thickness {
                 continue;
             }
@@ -464,6 +523,74 @@ fn deepest(hits: &[Option<SurfaceHit>]) -> f64 {
 mod tests {
     use super::*;
     use crate::dph::PrismBand;
+
+    /// Every (triangle, lattice point) of a jittered grid with both diagonal directions gets
+    /// a unique point equal bit for bit to its own formula, and the points are shared exactly
+    /// along the edges: (edges × edge points) + (triangles × interior points) of them.
+    #[test]
+    fn subdivision_points_are_shared_along_edges_bit_for_bit() {
+        let n = 7;
+        let mut seed = 11u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let x: Vec<DVec3> = (0..n * n)
+            .map(|q| {
+                let (i, j) = ((q % n) as f64, (q / n) as f64);
+                DVec3::new(0.1 * i + 0.03 * rnd(), 0.01 * rnd(), 0.1 * j + 0.03 * rnd())
+            })
+            .collect();
+        let id = |i: usize, j: usize| (i + n * j) as u32;
+        let mut tris = Vec::new();
+        for j in 0..n - 1 {
+            for i in 0..n - 1 {
+                let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+                if (i + j) % 2 == 0 {
+                    tris.extend([[a, b, c], [a, c, d]]);
+                } else {
+                    tris.extend([[b, c, d], [b, d, a]]);
+                }
+            }
+        }
+        let mut edges: Vec<(u32, u32)> = tris
+            .iter()
+            .flat_map(|t| (0..3).map(move |k| (t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3]))))
+            .collect();
+        edges.sort_unstable();
+        edges.dedup();
+        for level in 1..=3u32 {
+            let lattice = subdivision_weights(level);
+            let on_edge = lattice
+                .iter()
+                .filter(|w| w.iter().filter(|&&x| x == 0.0).count() == 1)
+                .count();
+            let mut sub = SubdivisionPoints::default();
+            sub.update(&tris, level, &lattice);
+            assert_eq!(sub.index.len(), tris.len() * lattice.len());
+            assert_eq!(
+                sub.source.len(),
+                edges.len() * (on_edge / 3) + tris.len() * (lattice.len() - on_edge),
+                "level {level}"
+            );
+            let point = |t: usize, k: usize| {
+                let [a, b, c] = tris[t].map(|i| x[i as usize]);
+                let w = lattice[k];
+                w[0] * a + w[1] * b + w[2] * c
+            };
+            for (m, &u) in sub.index.iter().enumerate() {
+                let (t, k) = (m / lattice.len(), m % lattice.len());
+                let (ts, ks) = sub.source[u as usize];
+                let (p, q) = (point(t, k), point(ts as usize, ks as usize));
+                assert_eq!(
+                    p.to_array().map(f64::to_bits),
+                    q.to_array().map(f64::to_bits)
+                );
+            }
+        }
+    }
 
     /// A skin square of two triangles in the plane y = 0 (normal +Y) and one cloth triangle
     /// just above it.
