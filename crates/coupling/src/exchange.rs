@@ -113,8 +113,6 @@ pub struct ExchangeStats {
     pub triangle_force: Vec<f64>,
     /// Cloth vertices in contact and their hits (for [`contact_reactions`]).
     pub vertex_contacts: Vec<(u32, SurfaceHit)>,
-    /// Scratch: per-triangle barycentric split of the reactions.
-    pub triangle_split: Vec<[DVec3; 3]>,
 }
 
 /// One side of a contact: up to three particles with weights.
@@ -429,17 +427,14 @@ pub fn contact_reactions(
 ) {
     cloth_load.fill(0.0);
     let tris = dph.triangles();
-    let x = dph.positions();
-    let mut split = std::mem::take(&mut stats.triangle_split);
-    split.clear();
-    split.resize(tris.len(), [DVec3::ZERO; 3]);
     if stats.vertex_contacts.is_empty() {
-        stats.triangle_split = split;
         return;
     }
-    let normals = snug_numerics::mesh::vertex_normals(x, tris);
     skin.stiffness.clear();
     skin.stiffness.resize(skin.v.len(), DMat3::ZERO);
+    // per contact: its triangle and the reaction's barycentric split (summed per triangle
+    // below, in contact order)
+    let mut split: Vec<(u32, [DVec3; 3])> = Vec::with_capacity(stats.vertex_contacts.len());
     for (i, hit) in &stats.vertex_contacts {
         let i = *i as usize;
         if inv_mass[i] <= 0.0 {
@@ -448,7 +443,7 @@ pub fn contact_reactions(
         let t = hit.triangle as usize;
         let tri = tris[t];
         let n = (0..3)
-            .map(|k| hit.barycentric[k] * normals[tri[k] as usize])
+            .map(|k| hit.barycentric[k] * dph.vertex_normal(tri[k]))
             .sum::<DVec3>()
             .normalize_or(hit.normal);
         // the out-of-plane part of the cloth force, measured against the cloth's own normal
@@ -463,20 +458,34 @@ pub fn contact_reactions(
         for k in 0..3 {
             skin.stiffness[tri[k] as usize] -= (hit.barycentric[k] * cloth_stiffness[i]) * nn;
         }
-        for k in 0..3 {
-            split[t][k] += hit.barycentric[k] * r * n;
+        split.push((
+            t as u32,
+            std::array::from_fn(|k| hit.barycentric[k] * r * n),
+        ));
+    }
+    // stable: a triangle's contacts keep their order, so its sums are the ones a dense
+    // per-triangle accumulation in contact order gives
+    split.sort_by_key(|&(t, _)| t);
+    for f in &mut stats.triangle_force {
+        if *f <= 0.0 {
+            *f = 0.0;
         }
     }
-    for (t, tri) in tris.iter().enumerate() {
+    for run in split.chunk_by(|a, b| a.0 == b.0) {
+        let t = run[0].0 as usize;
         if stats.triangle_force[t] <= 0.0 {
-            stats.triangle_force[t] = 0.0;
             continue;
         }
+        let mut sum = [DVec3::ZERO; 3];
+        for (_, part) in run {
+            for k in 0..3 {
+                sum[k] += part[k];
+            }
+        }
         for k in 0..3 {
-            skin.force[tri[k] as usize] -= split[t][k];
+            skin.force[tris[t][k] as usize] -= sum[k];
         }
     }
-    stats.triangle_split = split;
 }
 
 /// Deepest penetration (m, ≥ 0) of the cloth vertices below the skin.

@@ -652,6 +652,28 @@ impl Dph {
         &self.positions
     }
 
+    /// The unit area-weighted normal of vertex `v` at the positions of the last build or
+    /// refit (zero where the weighted sum vanishes): the same numbers, bit for bit, as
+    /// `snug_numerics::mesh::vertex_normals` gives for `v` (its triangles' cross products
+    /// summed in triangle order), from `v`'s own triangles only.
+    ///
+    /// # Panics
+    /// If `v` is not a vertex of the surface.
+    #[must_use]
+    pub fn vertex_normal(&self, v: u32) -> DVec3 {
+        let (s, e) = (
+            self.fan_start[v as usize] as usize,
+            self.fan_start[v as usize + 1] as usize,
+        );
+        self.fan[s..e]
+            .iter()
+            .fold(DVec3::ZERO, |n, &t| {
+                let [a, b, c] = self.triangles[t as usize].map(|i| self.positions[i as usize]);
+                n + (b - a).cross(c - a)
+            })
+            .normalize_or_zero()
+    }
+
     /// The box of the whole band (the root node's box).
     #[must_use]
     pub fn bounds(&self) -> Aabb {

@@ -1006,3 +1006,22 @@ fn partial_refit_equals_full_refit() {
     full.update_geometry(false);
     assert_eq!(state(&dph), state(&full), "non-manifold face");
 }
+
+/// `Dph::vertex_normal` is `vertex_normals` of the refit positions, bit for bit, on a
+/// surface with creases (the cross) after a deformation.
+#[test]
+fn vertex_normal_equals_the_mesh_vertex_normals() {
+    let surface = cross_with_slot();
+    let band = PrismBand::new(0.004, 0.004).expect("band");
+    let mut dph = Dph::build(&surface.0, &surface.1, band).expect("build");
+    let moved = deform(&surface.0, 0.002, 0.05);
+    dph.refit(&moved).expect("refit");
+    let all = snug_numerics::mesh::vertex_normals(&moved, &surface.1);
+    for (v, n) in all.iter().enumerate() {
+        assert_eq!(
+            dph.vertex_normal(v as u32).to_array().map(f64::to_bits),
+            n.to_array().map(f64::to_bits),
+            "vertex {v}"
+        );
+    }
+}
