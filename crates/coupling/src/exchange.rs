@@ -324,7 +324,7 @@ pub fn exchange(
         triangle_force: vec![0.0; ntri],
         ..ExchangeStats::default()
     };
-    let tris = dph.triangles().to_vec();
+    let tris = dph.triangles();
     // vertices
     let ExchangeScratch {
         vertex_hits,
