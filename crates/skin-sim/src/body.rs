@@ -691,6 +691,51 @@ mod tests {
         })
     }
 
+    /// The bulge weights kept from the last step (deformed set unchanged) and the ones
+    /// searched afresh are the same numbers, over steps where the deformed set grows, stays
+    /// and shrinks (the band is released half way), and the cache is used on some steps.
+    #[test]
+    fn kept_bulge_weights_equal_a_fresh_search() {
+        let targets = TubeParams {
+            segments_around: 24,
+            segments_along: 16,
+            ..TubeParams::default()
+        }
+        .targets()
+        .expect("tube");
+        let mesh = TetLayerBuilder::new(targets).build().expect("mesh");
+        let mut body = SkinBody::new(mesh, TissueMaterial::default()).expect("body");
+        let ids = body.skin_vertex_ids();
+        let (mut kept, mut searched) = (0, 0);
+        for step in 0..40 {
+            body.external_force.fill(DVec3::ZERO);
+            if step < 20 {
+                for &i in &ids {
+                    let p = body.x[i as usize];
+                    if (p.y - 0.15).abs() < 0.03 {
+                        body.external_force[i as usize] =
+                            -0.5 * DVec3::new(p.x, 0.0, p.z).normalize_or_zero();
+                    }
+                }
+            }
+            // at this step's positions: the weights with the cache, then a search from scratch
+            let before = body.bulge_seeds.clone();
+            body.update_bulge_weights();
+            if before.is_some() && before == body.bulge_seeds {
+                kept += 1;
+            } else {
+                searched += 1;
+            }
+            let cached: Vec<u64> = body.weights.iter().map(|w| w.to_bits()).collect();
+            body.bulge_seeds = None;
+            body.update_bulge_weights();
+            let fresh: Vec<u64> = body.weights.iter().map(|w| w.to_bits()).collect();
+            assert_eq!(cached, fresh, "step {step}");
+            body.step(1.0 / 60.0).expect("step");
+        }
+        assert!(kept > 0 && searched > 1, "kept {kept}, searched {searched}");
+    }
+
     /// The parallel assembly equals a plain serial loop over the elements through
     /// `ImplicitSystem`'s `add_*` methods: free rows' blocks and right-hand side to 1e-12 of
     /// their scale, constrained rows their mass block only. On a tube with an active region,
