@@ -910,7 +910,18 @@ fn packet_filter_is_conservative() {
 /// positions changes nothing, and a bad moved vertex is an error that keeps the state.
 #[test]
 fn partial_refit_equals_full_refit() {
-    let (sp, st) = icosphere(3, 0.1);
+    partial_refit_equals_full_refit_on(3);
+}
+
+/// [`partial_refit_equals_full_refit`] on 5,120 triangles, where the full refit's passes
+/// (the leaf slots' node pass among them) run on two threads.
+#[test]
+fn partial_refit_equals_parallel_full_refit() {
+    partial_refit_equals_full_refit_on(4);
+}
+
+fn partial_refit_equals_full_refit_on(subdivisions: u32) {
+    let (sp, st) = icosphere(subdivisions, 0.1);
     let band = PrismBand::new(0.005, 0.005).expect("band");
     let mut dph = Dph::build(&sp, &st, band).expect("build");
     let state = |d: &Dph| {
