@@ -69,6 +69,13 @@ enum Command {
         /// Steps per scene (default 120).
         #[arg(long, default_value_t = 120)]
         steps: usize,
+        /// Runs per scene, in rounds over the scenes; the table gives the median FPS and
+        /// the range (default 1).
+        #[arg(long, default_value_t = 1)]
+        repeat: usize,
+        /// Only these scenes (comma-separated file stems, e.g. `bracelet,skirt-all-regions`).
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
     },
 }
 
@@ -157,9 +164,20 @@ fn real_main() -> Result<()> {
             }
             Ok(())
         }
-        Some(Command::Table1 { markdown, steps }) => {
-            table1::table1(markdown.as_deref(), steps, stop)
-        }
+        Some(Command::Table1 {
+            markdown,
+            steps,
+            repeat,
+            only,
+        }) => table1::table1(
+            &table1::Table1Options {
+                markdown: markdown.as_deref(),
+                steps,
+                repeat,
+                only: &only,
+            },
+            stop,
+        ),
     }
 }
 

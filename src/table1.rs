@@ -67,49 +67,140 @@ fn machine() -> String {
     format!("{cpu}, {cores} cores")
 }
 
+/// What `snug table1` runs: which scenes, how long, how often.
+pub struct Table1Options<'a> {
+    /// Also write the table as Markdown here.
+    pub markdown: Option<&'a Path>,
+    /// Steps per scene run.
+    pub steps: usize,
+    /// Runs per scene, in rounds over all the scenes (so that a slow phase of the machine
+    /// does not fall on one scene's runs only); the table gives the median FPS and, with
+    /// more than one run, the range.
+    pub repeat: usize,
+    /// Only these scenes (file stems such as `bracelet`); all when empty.
+    pub only: &'a [String],
+}
+
+/// One scene's runs.
+struct Row {
+    scene: String,
+    tets: usize,
+    paper: &'static str,
+    fps: Vec<f64>,
+    /// Phase seconds summed over the runs: forces + integrator, constraints, collision.
+    phases: [f64; 3],
+}
+
 /// Runs the scenes and prints (and optionally writes) the table.
-pub fn table1(markdown: Option<&Path>, steps: usize, stop: Arc<AtomicBool>) -> Result<()> {
+///
+/// # Errors
+/// A scene that fails to load or run, `repeat` = 0, or an unknown name in `only`.
+pub fn table1(o: &Table1Options<'_>, stop: Arc<AtomicBool>) -> Result<()> {
+    anyhow::ensure!(o.repeat >= 1, "--repeat must be at least 1");
+    let stem = |f: &str| {
+        Path::new(f)
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("")
+            .to_string()
+    };
+    for name in o.only {
+        if !ROWS.iter().any(|(f, _)| stem(f) == *name) {
+            let names: Vec<String> = ROWS.iter().map(|(f, _)| stem(f)).collect();
+            anyhow::bail!(
+                "--only: no Table 1 scene named `{name}`; the scenes are {}",
+                names.join(", ")
+            );
+        }
+    }
+    let selected: Vec<(&str, &'static str)> = ROWS
+        .iter()
+        .filter(|(f, _)| Path::new(f).exists())
+        .filter(|(f, _)| o.only.is_empty() || o.only.contains(&stem(f)))
+        .copied()
+        .collect();
+    let mut rows: Vec<Row> = Vec::new();
+    for round in 0..o.repeat {
+        for (k, (file, paper)) in selected.iter().enumerate() {
+            let scene = Scene::load(Path::new(file))?;
+            let opts = RunOptions {
+                steps: Some(o.steps),
+                no_skin: false,
+                quiet: true,
+                no_pictures: true,
+            };
+            let r = run(&scene, None, &opts, stop.clone())?;
+            let p = &r.phase_seconds;
+            if round == 0 {
+                rows.push(Row {
+                    scene: r.scene.clone(),
+                    tets: r.tets,
+                    paper,
+                    fps: Vec::new(),
+                    phases: [0.0; 3],
+                });
+            }
+            let row = &mut rows[k];
+            row.fps.push(r.steps_per_second);
+            for (acc, v) in row.phases.iter_mut().zip([
+                p.forces_integrator,
+                p.geometric_constraints,
+                p.collision,
+            ]) {
+                *acc += v;
+            }
+        }
+    }
     let mut md = String::new();
+    let runs = if o.repeat > 1 {
+        format!(
+            " (median and range of {} runs per scene, taken in {} rounds over the scenes)",
+            o.repeat, o.repeat
+        )
+    } else {
+        String::new()
+    };
     let _ = writeln!(
         md,
-        "Machine: {}; {} steps per scene at the scene's dt; FPS = coupled steps per second.\n",
+        "Machine: {}; {} steps per scene at the scene's dt; FPS = coupled steps per second{runs}.\n",
         machine(),
-        steps
+        o.steps
     );
     let _ = writeln!(
         md,
         "| scene | tets | FPS | forces + integrator | geometric constraints | collision | paper |"
     );
     let _ = writeln!(md, "|---|---|---|---|---|---|---|");
-    for (file, paper) in ROWS {
-        let path = Path::new(file);
-        if !path.exists() {
-            continue;
-        }
-        let scene = Scene::load(path)?;
-        let opts = RunOptions {
-            steps: Some(steps),
-            no_skin: false,
-            quiet: true,
-            no_pictures: true,
+    for row in &rows {
+        let mut fps = row.fps.clone();
+        fps.sort_by(f64::total_cmp);
+        let n = fps.len();
+        let median = if n % 2 == 1 {
+            fps[n / 2]
+        } else {
+            0.5 * (fps[n / 2 - 1] + fps[n / 2])
         };
-        let r = run(&scene, None, &opts, stop.clone())?;
-        let p = &r.phase_seconds;
-        let tot = (p.forces_integrator + p.geometric_constraints + p.collision).max(1e-12);
+        let fps_text = if n > 1 {
+            format!("{median:.1} ({:.1}–{:.1})", fps[0], fps[n - 1])
+        } else {
+            format!("{median:.1}")
+        };
+        let [fi, gc, co] = row.phases;
+        let tot = (fi + gc + co).max(1e-12);
         let _ = writeln!(
             md,
-            "| {} | {} | {:.1} | {:.0} % | {:.0} % | {:.0} % | {} |",
-            r.scene,
-            r.tets,
-            r.steps_per_second,
-            100.0 * p.forces_integrator / tot,
-            100.0 * p.geometric_constraints / tot,
-            100.0 * p.collision / tot,
-            paper
+            "| {} | {} | {} | {:.0} % | {:.0} % | {:.0} % | {} |",
+            row.scene,
+            row.tets,
+            fps_text,
+            100.0 * fi / tot,
+            100.0 * gc / tot,
+            100.0 * co / tot,
+            row.paper
         );
     }
     say_raw!("{md}");
-    if let Some(m) = markdown {
+    if let Some(m) = o.markdown {
         std::fs::write(m, &md)?;
     }
     Ok(())

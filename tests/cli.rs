@@ -257,3 +257,62 @@ fn check_rejects_a_bad_start_on_body() {
     );
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// `snug table1 --only A,B --repeat 2`: two rows, each FPS cell the median with the range
+/// of two runs around it; an unknown scene name is an error that lists the scenes.
+#[test]
+fn table1_repeats_and_filters_scenes() {
+    let md = tmp("table1").with_extension("md");
+    let st = snug()
+        .args([
+            "table1",
+            "--steps",
+            "2",
+            "--repeat",
+            "2",
+            "--only",
+            "belt,bracelet",
+            "--markdown",
+        ])
+        .arg(&md)
+        .output()
+        .expect("run snug");
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let text = std::fs::read_to_string(&md).expect("markdown");
+    assert!(text.contains("2 runs per scene"), "{text}");
+    let rows: Vec<&str> = text
+        .lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| scene"))
+        .collect();
+    assert_eq!(rows.len(), 2, "{text}");
+    // in ROWS order, whatever the order given
+    assert!(rows[0].starts_with("| bracelet |") && rows[1].starts_with("| belt |"));
+    for row in rows {
+        let fps = row.split('|').nth(3).expect("FPS cell").trim();
+        let nums: Vec<f64> = fps
+            .split(|c: char| c == '(' || c == ')' || c == '–' || c == ' ')
+            .filter(|s| !s.is_empty())
+            .map(|s| s.parse().expect("number"))
+            .collect();
+        assert_eq!(nums.len(), 3, "{fps}");
+        assert!(
+            nums[1] <= nums[0] && nums[0] <= nums[2] && nums[1] > 0.0,
+            "{fps}"
+        );
+    }
+    let bad = snug()
+        .args(["table1", "--only", "bracelett"])
+        .output()
+        .expect("run snug");
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        err.contains("bracelett") && err.contains("skirt-all-regions"),
+        "{err}"
+    );
+    let _ = std::fs::remove_file(&md);
+}
