@@ -294,7 +294,7 @@ fn table1_repeats_and_filters_scenes() {
     for row in rows {
         let fps = row.split('|').nth(3).expect("FPS cell").trim();
         let nums: Vec<f64> = fps
-            .split(|c: char| c == '(' || c == ')' || c == '–' || c == ' ')
+            .split(['(', ')', '–', ' '])
             .filter(|s| !s.is_empty())
             .map(|s| s.parse().expect("number"))
             .collect();
