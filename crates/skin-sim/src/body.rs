@@ -660,6 +660,32 @@ mod tests {
     use super::*;
     use crate::layers::{TetLayerBuilder, TubeParams};
 
+    /// A small tube arm of the default tissue.
+    fn tube_body(segments_around: usize, segments_along: usize) -> (SkinBody, Vec<u32>) {
+        let targets = TubeParams {
+            segments_around,
+            segments_along,
+            ..TubeParams::default()
+        }
+        .targets()
+        .expect("tube");
+        let mesh = TetLayerBuilder::new(targets).build().expect("mesh");
+        let body = SkinBody::new(mesh, TissueMaterial::default()).expect("body");
+        let ids = body.skin_vertex_ids();
+        (body, ids)
+    }
+
+    /// Pushes the skin vertices `ids` within 3 cm of height 0.15 m towards the axis (0.5 N).
+    fn squeeze(body: &mut SkinBody, ids: &[u32]) {
+        for &i in ids {
+            let p = body.x[i as usize];
+            if (p.y - 0.15).abs() < 0.03 {
+                body.external_force[i as usize] =
+                    -0.5 * DVec3::new(p.x, 0.0, p.z).normalize_or_zero();
+            }
+        }
+    }
+
     /// A few squeezed steps of a small arm on a pool of `threads` rayon threads.
     fn run(threads: usize) -> (Vec<DVec3>, Vec<DVec3>) {
         let pool = rayon::ThreadPoolBuilder::new()
@@ -667,24 +693,9 @@ mod tests {
             .build()
             .expect("pool");
         pool.install(|| {
-            let targets = TubeParams {
-                segments_around: 32,
-                segments_along: 24,
-                ..TubeParams::default()
-            }
-            .targets()
-            .expect("tube");
-            let mesh = TetLayerBuilder::new(targets).build().expect("mesh");
-            let mut body = SkinBody::new(mesh, TissueMaterial::default()).expect("body");
-            let ids = body.skin_vertex_ids();
+            let (mut body, ids) = tube_body(32, 24);
             for _ in 0..4 {
-                for &i in &ids {
-                    let p = body.x[i as usize];
-                    if (p.y - 0.15).abs() < 0.03 {
-                        body.external_force[i as usize] =
-                            -0.5 * DVec3::new(p.x, 0.0, p.z).normalize_or_zero();
-                    }
-                }
+                squeeze(&mut body, &ids);
                 body.step(1.0 / 60.0).expect("step");
             }
             (body.x, body.v)
@@ -696,27 +707,12 @@ mod tests {
     /// and shrinks (the band is released half way), and the cache is used on some steps.
     #[test]
     fn kept_bulge_weights_equal_a_fresh_search() {
-        let targets = TubeParams {
-            segments_around: 24,
-            segments_along: 16,
-            ..TubeParams::default()
-        }
-        .targets()
-        .expect("tube");
-        let mesh = TetLayerBuilder::new(targets).build().expect("mesh");
-        let mut body = SkinBody::new(mesh, TissueMaterial::default()).expect("body");
-        let ids = body.skin_vertex_ids();
+        let (mut body, ids) = tube_body(24, 16);
         let (mut kept, mut searched) = (0, 0);
         for step in 0..40 {
             body.external_force.fill(DVec3::ZERO);
             if step < 20 {
-                for &i in &ids {
-                    let p = body.x[i as usize];
-                    if (p.y - 0.15).abs() < 0.03 {
-                        body.external_force[i as usize] =
-                            -0.5 * DVec3::new(p.x, 0.0, p.z).normalize_or_zero();
-                    }
-                }
+                squeeze(&mut body, &ids);
             }
             // at this step's positions: the weights with the cache, then a search from scratch
             let before = body.bulge_seeds.clone();
