@@ -367,29 +367,9 @@ fn refit_node(
     origin: DVec3,
     i: usize,
 ) {
-    for k in 0..WIDTH {
-        let c = nodes[i].child[k];
-        if c == NONE {
-            continue;
-        }
-        if c & LEAF != 0 {
-            let li = (c & !LEAF) as usize;
-            nodes[i].set_slot_box(k, leaf_boxes[li]);
-            let leaf = &leaves[li];
-            let packet = &mut packets[nodes[i].packet as usize];
-            packet.set_plane(0, k, &leaf.face, origin);
-            for (j, side) in leaf.sides.iter().enumerate() {
-                packet.set_plane(j + 1, k, side, origin);
-            }
-        } else {
-            let [lo, hi] = nodes[c as usize].union_f32();
-            let node = &mut nodes[i];
-            for a in 0..3 {
-                node.min[a][k] = lo[a];
-                node.max[a][k] = hi[a];
-            }
-        }
-    }
+    // the two kinds of slot write disjoint lanes: their order does not matter
+    refit_leaf_slots(&mut nodes[i..=i], packets, 0, leaves, leaf_boxes, origin);
+    refit_inner_slots(nodes, i);
 }
 
 /// The boxes and packet planes of the leaf slots of `nodes`, whose packets are `packets`
