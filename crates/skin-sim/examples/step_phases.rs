@@ -16,6 +16,7 @@ fn main() {
     let ids = b.skin_vertex_ids();
     let mut phases: [Vec<f64>; 6] = Default::default();
     let mut its = 0;
+    let (mut violating, mut sweeps, mut remaining) = (0, 0, 0);
     for _ in 0..steps.max(1) {
         squeeze(&mut b, &ids, y);
         let s = b.step(1.0 / 60.0).expect("step");
@@ -33,6 +34,9 @@ fn main() {
             p.push(t * 1e3);
         }
         its += s.solver_iterations;
+        violating += s.projection.violating;
+        sweeps += s.projection.sweeps;
+        remaining += s.projection.remaining;
     }
     println!(
         "{name}, {} tets, {steps} steps, mean {:.1} CG iterations; ms per step, min / median:",
@@ -51,4 +55,11 @@ fn main() {
         p.sort_by(f64::total_cmp);
         println!("  {label:<22} {:.3} / {:.3}", p[0], p[p.len() / 2]);
     }
+    let per = |k: usize| k as f64 / steps.max(1) as f64;
+    println!(
+        "  constraint per step: {:.0} tets outside their range, {:.2} sweeps, {:.0} left outside",
+        per(violating),
+        per(sweeps),
+        per(remaining)
+    );
 }
