@@ -176,6 +176,19 @@ fn save_picture(
 }
 
 /// The `q`-quantile of `values` (nearest rank, `q` in [0, 1]); 0 for none.
+/// `x` with two significant digits (at least the units digit): 0.77, 3.4, 19, 266.
+fn two_digits(x: f64) -> String {
+    let a = x.abs();
+    if a >= 10.0 || a == 0.0 || !a.is_finite() {
+        format!("{x:.0}")
+    } else if a >= 1.0 {
+        format!("{x:.1}")
+    } else {
+        let decimals = (1.0 - a.log10().floor()) as usize;
+        format!("{x:.decimals$}")
+    }
+}
+
 fn percentile(values: &[f64], q: f64) -> f64 {
     let mut sorted = values.to_vec();
     sorted.sort_by(f64::total_cmp);
@@ -1094,7 +1107,7 @@ fn write_outputs(
             unit: "kPa",
             scale: 1.0,
         }),
-        &title(&format!("contact pressure, peak {peak:.1} kPa")),
+        &title(&format!("contact pressure, peak {} kPa", two_digits(peak))),
         o.join("pressure.png"),
     )?;
     // 4. garment strain map
@@ -1127,7 +1140,10 @@ fn write_outputs(
             unit: "% strain",
             scale: 1.0,
         }),
-        &title(&format!("garment strain, peak {:.0} %", 100.0 * speak)),
+        &title(&format!(
+            "garment strain, peak {} %",
+            two_digits(100.0 * speak)
+        )),
         o.join("strain.png"),
     )?;
     // 5. with and without soft tissue (compare_rigid): the garment on the rigid body, and the
@@ -1191,6 +1207,16 @@ fn write_outputs(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn two_digits_keeps_two_significant_digits() {
+        assert_eq!(two_digits(0.7731), "0.77");
+        assert_eq!(two_digits(0.0512), "0.051");
+        assert_eq!(two_digits(3.449), "3.4");
+        assert_eq!(two_digits(18.9), "19");
+        assert_eq!(two_digits(266.2), "266");
+        assert_eq!(two_digits(0.0), "0");
+    }
 
     #[test]
     fn percentile_is_the_nearest_rank() {
