@@ -10,6 +10,12 @@
 //!
 //! A tet that is inverted (`V < 0`) is below `V_min > 0` and is therefore restored to positive
 //! volume by the same projection.
+//!
+//! The sweeps stop when no tet is outside its range, after the given number of sweeps, or when
+//! a sweep meets at least [`STALL_RATIO`] of the violation the sweep before it met: where every
+//! tet around a vertex is outside at once, the constraints outnumber the free coordinates
+//! (about 12 tets per column of two free vertices) and the sweeps only trade violation between
+//! neighbours (docs/model.md, "Convergence").
 
 use crate::forces::{tet_volume, tet_volume_gradient};
 use glam::DVec3;
@@ -211,6 +217,32 @@ fn smallest_root(a: [f64; 4], fallback: f64) -> f64 {
     best
 }
 
+/// A sweep that meets at least this fraction of the violation the previous sweep met (the sum,
+/// over the tets found outside, of `|V − bound| / V₀`) is the last: the sweeps have stalled.
+/// Measured (docs/model.md): under the skin bench's 9 kPa squeeze the second and later sweeps
+/// each remove about 2 % of it (ratios 0.97–0.99), in the trousers scene each removes 12–60 %
+/// through the 16th sweep (ratios 0.38–0.88).
+pub const STALL_RATIO: f64 = 0.95;
+
+/// One tet's violation `|V − bound| / V₀` in fixed point (2⁻³² units, at most 10³), so that
+/// a sweep's sum does not depend on the order of the additions (the two-thread sweep adds its
+/// parts' sums in another order than the serial sweep and must stop where it stops).
+#[inline]
+pub(crate) fn violation_units(v: f64, bound: f64, rest: f64) -> u64 {
+    let r = ((v - bound) / rest).abs();
+    if r.is_finite() {
+        (r.min(1e3) * 4_294_967_296.0) as u64
+    } else {
+        0
+    }
+}
+
+/// Whether a sweep that met `now` (in [`violation_units`]) after one that met `before` stalled.
+#[inline]
+pub(crate) fn stalled(before: u64, now: u64) -> bool {
+    now as f64 >= STALL_RATIO * before as f64
+}
+
 /// Largest vertex move of one tet projection, in units of the tet's rest size ∛V₀.
 pub const MAX_MOVE_REST_SIZES: f64 = 8.0;
 
@@ -284,6 +316,9 @@ pub struct ProjectionStats {
     pub remaining: usize,
     /// Tets that were inverted (`V ≤ 0`) before projection.
     pub inverted_before: usize,
+    /// The sweeps stopped because the last one met at least [`STALL_RATIO`] of the violation
+    /// of the one before.
+    pub stalled: bool,
 }
 
 /// Scratch of [`project_volumes_with`]: when each vertex last moved and each tet was last
@@ -301,7 +336,8 @@ pub struct ProjectionWorkspace {
 }
 
 /// Projects every tet into `[(1−c)V₀, (1+e)V₀]`, Gauss–Seidel over the tets, up to
-/// `max_sweeps` sweeps or until no tet violates its range. `inv_mass` is 0 for fixed vertices;
+/// `max_sweeps` sweeps, until no tet violates its range, or until the sweeps stall (see the
+/// module docs). `inv_mass` is 0 for fixed vertices;
 /// a tet of four fixed vertices is not checked (nothing can move it; the statistics leave it
 /// out).
 /// Returns what it did; positions are updated in place and `dx` (if given) accumulates each
@@ -381,8 +417,9 @@ pub fn project_volumes_with(
     let dirty = |t: usize, tet: &[u32; 4], moved: &[u32], checked: &[u32], outside: &[bool]| {
         outside[t] || tet.iter().any(|&i| moved[i as usize] > checked[t])
     };
+    let mut last_violation = 0u64;
     for sweep in 0..max_sweeps.max(1) {
-        let mut count = 0;
+        let (mut count, mut violation) = (0, 0u64);
         for (t, tet) in tets.iter().enumerate() {
             if (sweep > 0 && !dirty(t, tet, moved, checked, outside)) || entry_volume[t].is_nan() {
                 continue;
@@ -399,6 +436,7 @@ pub fn project_volumes_with(
             };
             outside[t] = true;
             count += 1;
+            violation = violation.saturating_add(violation_units(v, target, rest_volume[t]));
             if sweep == 0 && v <= 0.0 {
                 stats.inverted_before += 1;
             }
@@ -425,6 +463,11 @@ pub fn project_volumes_with(
         if count == 0 {
             break;
         }
+        if sweep > 0 && stalled(last_violation, violation) {
+            stats.stalled = true;
+            break;
+        }
+        last_violation = violation;
     }
     // a tet found inside its range (relative 1e-12) and untouched since is inside at 1e-9
     stats.remaining = tets
@@ -719,6 +762,57 @@ mod tests {
         assert_eq!(st.remaining, 0, "{st:?}");
         assert_eq!(x[0], before[0]);
         assert_eq!(x[3], before[3]);
+    }
+
+    /// Two tets share their only free vertex, one above it and one below, and both are
+    /// compressed 17 %: restoring one compresses the other (no position satisfies both), so
+    /// the second sweep meets more violation than the first and the sweeps stop there. A
+    /// lattice the sweeps can fix does not stall.
+    #[test]
+    fn sweeps_stop_when_they_stall() {
+        let tri = [
+            DVec3::new(0.0, 0.0, 0.0),
+            DVec3::new(1.0, 0.0, 0.0),
+            DVec3::new(0.0, 1.0, 0.0),
+        ];
+        let mut x: Vec<DVec3> = tri.to_vec();
+        x.extend(tri.iter().map(|p| *p + DVec3::new(0.0, 0.0, 2.0)));
+        x.push(DVec3::new(0.3, 0.3, 1.0));
+        let inv = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+        // below: base up to the apex; above: the apex up to the top face (reversed base)
+        let tets = [[0, 1, 2, 6], [3, 5, 4, 6]];
+        let vol = |t: &[u32; 4], x: &[DVec3]| tet_volume(&t.map(|i| x[i as usize]));
+        assert!(vol(&tets[0], &x) > 0.0 && vol(&tets[1], &x) > 0.0);
+        // rest volumes of apex heights 1.2 above the base and 1.2 below the top
+        let rest = tets.map(|t| vol(&t, &x) * 1.2);
+        let mut xs = x.clone();
+        let st = project_volumes(
+            &mut xs,
+            &inv,
+            &tets,
+            &rest,
+            0.03,
+            0.03,
+            LambdaSolve::ExactCubic,
+            16,
+            None,
+        );
+        assert!(st.stalled && st.sweeps == 2, "{st:?}");
+        assert_eq!(st.remaining, 1, "one of the two is always outside: {st:?}");
+        // the same limit on a lattice that converges: no stall
+        let (mut x0, inv, tets, rest) = jittered_lattice(5, 2);
+        let st = project_volumes(
+            &mut x0,
+            &inv,
+            &tets,
+            &rest,
+            0.03,
+            0.03,
+            LambdaSolve::ExactCubic,
+            16,
+            None,
+        );
+        assert!(st.violating > 50 && st.sweeps > 2 && !st.stalled, "{st:?}");
     }
 
     #[test]

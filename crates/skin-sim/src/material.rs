@@ -81,7 +81,9 @@ pub struct TissueMaterial {
     pub disable_volume_constraint: bool,
     /// How λ is solved (default exact cubic).
     pub lambda_solve: LambdaSolve,
-    /// Gauss–Seidel sweeps of the geometric constraint (default `4`).
+    /// Most Gauss–Seidel sweeps of the geometric constraint per step (default `16`); the sweeps
+    /// stop earlier when no tet is outside its range or when they stall
+    /// ([`crate::constraint::STALL_RATIO`]).
     pub constraint_sweeps: usize,
 }
 
@@ -106,7 +108,7 @@ impl Default for TissueMaterial {
             volume_range: VolumeRange::default(),
             disable_volume_constraint: false,
             lambda_solve: LambdaSolve::ExactCubic,
-            constraint_sweeps: 4,
+            constraint_sweeps: 16,
         }
     }
 }

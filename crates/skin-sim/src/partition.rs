@@ -25,8 +25,8 @@
 //! counts as moved after it (a conservative recheck, which changes nothing).
 
 use crate::constraint::{
-    LambdaSolve, ProjectionStats, ProjectionWorkspace, project_tet, project_volumes_with,
-    violated_bound,
+    LambdaSolve, ProjectionStats, ProjectionWorkspace, project_tet, project_volumes_with, stalled,
+    violated_bound, violation_units,
 };
 use crate::forces::tet_volume;
 use glam::DVec3;
@@ -256,9 +256,9 @@ impl Part<'_> {
     }
 
     /// One phase: every (dirty) tet checked and projected in order. Returns the violating
-    /// tets met.
-    fn sweep(&mut self, ph: Phase, stats: &mut ProjectionStats) -> usize {
-        let mut count = 0;
+    /// tets met and their violation (in [`violation_units`]).
+    fn sweep(&mut self, ph: Phase, stats: &mut ProjectionStats) -> (usize, u64) {
+        let (mut count, mut violation) = (0, 0u64);
         for t in 0..self.tets.len() {
             if !ph.first && !self.dirty(t) {
                 continue;
@@ -276,6 +276,7 @@ impl Part<'_> {
             };
             self.outside[t] = true;
             count += 1;
+            violation = violation.saturating_add(violation_units(v, target, self.rest[t]));
             if ph.first && v <= 0.0 {
                 stats.inverted_before += 1;
             }
@@ -292,7 +293,7 @@ impl Part<'_> {
                 self.moved[i] = ph.stamp;
             }
         }
-        count
+        (count, violation)
     }
 }
 
@@ -394,6 +395,7 @@ pub fn project_volumes_split(
         }
     }
     let mut halves_stats = [ProjectionStats::default(); 2];
+    let mut last_violation = 0u64;
     for sweep in 0..max_sweeps.max(1) {
         let first = sweep == 0;
         let stamp = 1 + 2 * sweep as u32;
@@ -461,7 +463,12 @@ pub fn project_volumes_split(
             );
             (counts, iface)
         };
-        let count = counts.0 + counts.1 + iface;
+        let count = counts.0.0 + counts.1.0 + iface.0;
+        let violation = counts
+            .0
+            .1
+            .saturating_add(counts.1.1)
+            .saturating_add(iface.1);
         if first {
             stats.violating = count;
         }
@@ -469,6 +476,11 @@ pub fn project_volumes_split(
         if count == 0 {
             break;
         }
+        if !first && stalled(last_violation, violation) {
+            stats.stalled = true;
+            break;
+        }
+        last_violation = violation;
     }
     for s in halves_stats {
         stats.capped += s.capped;
@@ -658,6 +670,68 @@ mod tests {
                 );
                 assert!(bits(&da) == bits(&db), "{mode:?}, {threads} threads: dx");
             }
+        }
+    }
+
+    /// Where the sweeps stall (a lattice squeezed to 85 % inside its fixed boundary cannot get
+    /// its volume back), the split stops after the sweep the serial sweep in its order stops
+    /// after: the same statistics and positions, bit for bit.
+    #[test]
+    fn split_projection_stalls_where_the_serial_sweep_stalls() {
+        let n = 10;
+        let (x0, mut inv, tets, rest) = jittered_lattice(n, 6);
+        let x0: Vec<DVec3> = x0
+            .iter()
+            .map(|p| 0.85 * (p.round() + 0.2 * (*p - p.round())))
+            .collect();
+        for (w, p) in inv.iter_mut().zip(&x0) {
+            let q = (*p / 0.85).round();
+            let edge = |c: f64| c <= 0.0 || c >= (n - 1) as f64;
+            if edge(q.x) || edge(q.y) || edge(q.z) {
+                *w = 0.0;
+            }
+        }
+        let part = TetPartition::new(&tets, &x0, &inv);
+        let mut order = part.tet_order().to_vec();
+        order.extend((0..tets.len() as u32).filter(|t| !part.tet_order().contains(t)));
+        let otets: Vec<[u32; 4]> = order.iter().map(|&t| tets[t as usize]).collect();
+        let orest: Vec<f64> = order.iter().map(|&t| rest[t as usize]).collect();
+        let mut xa = x0.clone();
+        let sa = project_volumes(
+            &mut xa,
+            &inv,
+            &otets,
+            &orest,
+            0.03,
+            0.03,
+            LambdaSolve::ExactCubic,
+            16,
+            None,
+        );
+        assert!(sa.stalled && sa.sweeps < 16 && sa.remaining > 0, "{sa:?}");
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            let mut xb = x0.clone();
+            let sb = pool.install(|| {
+                project_volumes_split(
+                    &mut SplitWorkspace::default(),
+                    &part,
+                    &mut xb,
+                    &inv,
+                    &tets,
+                    &rest,
+                    0.03,
+                    0.03,
+                    LambdaSolve::ExactCubic,
+                    16,
+                    None,
+                )
+            });
+            assert_eq!(sa, sb, "{threads} threads");
+            assert!(bits(&xa) == bits(&xb), "{threads} threads: positions");
         }
     }
 
