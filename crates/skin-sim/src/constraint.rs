@@ -220,7 +220,7 @@ fn smallest_root(a: [f64; 4], fallback: f64) -> f64 {
 /// A sweep that meets at least this fraction of the violation the previous sweep met (the sum,
 /// over the tets found outside, of `|V − bound| / V₀`) is the last: the sweeps have stalled.
 /// Measured (docs/model.md): under the skin bench's 9 kPa squeeze the second and later sweeps
-/// each remove about 2 % of it (ratios 0.97–0.99), in the trousers scene each removes 12–60 %
+/// each remove about 2 % of it (ratios 0.97–0.99), in the trousers scene each removes 12–62 %
 /// through the 16th sweep (ratios 0.38–0.88).
 pub const STALL_RATIO: f64 = 0.95;
 
@@ -785,33 +785,17 @@ mod tests {
         assert!(vol(&tets[0], &x) > 0.0 && vol(&tets[1], &x) > 0.0);
         // rest volumes of apex heights 1.2 above the base and 1.2 below the top
         let rest = tets.map(|t| vol(&t, &x) * 1.2);
-        let mut xs = x.clone();
-        let st = project_volumes(
-            &mut xs,
-            &inv,
-            &tets,
-            &rest,
-            0.03,
-            0.03,
-            LambdaSolve::ExactCubic,
-            16,
-            None,
-        );
+        // up to 16 exact-cubic sweeps into ±3 %
+        let project = |x: &mut [DVec3], inv: &[f64], tets: &[[u32; 4]], rest: &[f64]| {
+            let ex = LambdaSolve::ExactCubic;
+            project_volumes(x, inv, tets, rest, 0.03, 0.03, ex, 16, None)
+        };
+        let st = project(&mut x.clone(), &inv, &tets, &rest);
         assert!(st.stalled && st.sweeps == 2, "{st:?}");
         assert_eq!(st.remaining, 1, "one of the two is always outside: {st:?}");
         // the same limit on a lattice that converges: no stall
         let (mut x0, inv, tets, rest) = jittered_lattice(5, 2);
-        let st = project_volumes(
-            &mut x0,
-            &inv,
-            &tets,
-            &rest,
-            0.03,
-            0.03,
-            LambdaSolve::ExactCubic,
-            16,
-            None,
-        );
+        let st = project(&mut x0, &inv, &tets, &rest);
         assert!(st.violating > 50 && st.sweeps > 2 && !st.stalled, "{st:?}");
     }
 
