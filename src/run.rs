@@ -153,6 +153,13 @@ pub struct SkinReport {
     pub probe_vertices: usize,
     /// Mean CG iterations of the skin solve per coupled step (0 with `solver: Cholesky`).
     pub mean_solver_iterations: f64,
+    /// Mean sweeps of the geometric volume constraint per step.
+    pub mean_constraint_sweeps: f64,
+    /// Steps whose constraint sweeps stopped because they stalled (the tets around some
+    /// vertices could not all be brought inside their range: docs/model.md, "Convergence").
+    pub constraint_stalled_steps: usize,
+    /// Tets outside their volume range after the last step's constraint.
+    pub tets_outside_range_last_step: usize,
 }
 
 /// Renders `layers` from `view`, with an optional colour legend and a title, into a PNG.
@@ -727,6 +734,7 @@ pub fn run(
         )?;
     }
     let (mut solver_iterations, mut solver_steps) = (0usize, 0usize);
+    let (mut constraint_sweeps, mut stalled_steps, mut outside_last) = (0usize, 0usize, 0usize);
     for k in 1..=steps {
         if stop.load(Ordering::Relaxed) {
             report.interrupted = true;
@@ -747,6 +755,9 @@ pub fn run(
         d.exchange += st.exchange_seconds;
         solver_iterations += st.skin_solver_iterations;
         solver_steps += 1;
+        constraint_sweeps += st.skin_constraint.sweeps;
+        stalled_steps += usize::from(st.skin_constraint.stalled);
+        outside_last = st.skin_constraint.remaining;
         report.contact.max_penetration_any_step_m = report
             .contact
             .max_penetration_any_step_m
@@ -880,6 +891,9 @@ pub fn run(
         probe_mean_displacement_m: probe_mean,
         probe_vertices: probe_n,
         mean_solver_iterations: solver_iterations as f64 / solver_steps.max(1) as f64,
+        mean_constraint_sweeps: constraint_sweeps as f64 / solver_steps.max(1) as f64,
+        constraint_stalled_steps: stalled_steps,
+        tets_outside_range_last_step: outside_last,
     };
     if report.volume.total_change_rel.is_nan() {
         bail!("the tissue volume became NaN: the simulation blew up; lower dt or the stiffnesses");

@@ -101,6 +101,13 @@ fn bracelet_runs_and_writes_outputs() {
         rep["skin"]["max_indentation_m"].as_f64().expect("indent") > 0.0,
         "the band must indent the skin"
     );
+    // the bracelet's constraint converges every step: at least one sweep, never stalled, every
+    // tet inside its range at the end
+    let skin = &rep["skin"];
+    let sweeps = skin["mean_constraint_sweeps"].as_f64().expect("sweeps");
+    assert!((1.0..=16.0).contains(&sweeps), "{skin}");
+    assert_eq!(skin["constraint_stalled_steps"], 0, "{skin}");
+    assert_eq!(skin["tets_outside_range_last_step"], 0, "{skin}");
     for f in [
         "garment.png",
         "displacement.png",

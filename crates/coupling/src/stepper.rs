@@ -133,6 +133,8 @@ pub struct CoupledStepStats {
     pub skin_volume: f64,
     /// CG iterations of this step's skin solve (0 for Cholesky).
     pub skin_solver_iterations: usize,
+    /// What this step's geometric volume constraint did (sweeps, stall, tets left outside).
+    pub skin_constraint: skin_sim::constraint::ProjectionStats,
     /// Of `forces_integrator_seconds`: the skin's whole-object volume force.
     pub skin_global_volume_seconds: f64,
     /// Of `forces_integrator_seconds`: the skin's system assembly.
@@ -343,6 +345,7 @@ impl CoupledStepper {
                 out.forces_integrator_seconds += stats.forces_integrator_seconds;
                 out.geometric_constraint_seconds += stats.geometric_constraint_seconds;
                 out.skin_solver_iterations = stats.solver_iterations;
+                out.skin_constraint = stats.projection;
                 out.skin_global_volume_seconds = stats.global_volume_seconds;
                 out.skin_assembly_seconds = stats.assembly_seconds;
                 out.skin_solve_seconds = stats.solve_seconds;
