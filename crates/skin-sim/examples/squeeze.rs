@@ -13,7 +13,10 @@ fn main() -> Result<(), skin_sim::SkinError> {
     let mut body = SkinBody::new(mesh, TissueMaterial::default())?;
     let ids = body.skin_vertex_ids();
     let v0 = body.total_volume();
-    let (band_y, half_width, load) = (0.15, 0.015, 3.0); // N per skin vertex, inward
+    // N per skin vertex, inward: 0.5 N on about 58 mm² is about 9 kPa, a firm cuff (the skin
+    // bench's load; 3 N, used here before, is about 50 kPa and crushes the tissue onto the bone)
+    let (band_y, half_width, load) = (0.15, 0.015, 0.5);
+    let mut last = skin_sim::constraint::ProjectionStats::default();
     for _ in 0..180 {
         for &i in &ids {
             let p = body.x[i as usize];
@@ -22,7 +25,7 @@ fn main() -> Result<(), skin_sim::SkinError> {
                     -load * DVec3::new(p.x, 0.0, p.z).normalize_or_zero();
             }
         }
-        body.step(1.0 / 60.0)?;
+        last = body.step(1.0 / 60.0)?.projection;
     }
     let ratios = body.tet_volume_ratios();
     let (lo, hi) = ratios
@@ -52,5 +55,13 @@ fn main() -> Result<(), skin_sim::SkinError> {
     println!("per-tet volume ratio range: [{lo:.4}, {hi:.4}]");
     println!("radial squeeze under the band: {:.3} mm", 1e3 * squeeze);
     println!("outward bulge beside the band: {:.3} mm", 1e3 * bulge);
+    // under the band every tet around a vertex is compressed at once and the per-tet
+    // constraints lock (docs/model.md, "Convergence"): some stay outside their range
+    println!(
+        "geometric constraint, last step: {} sweeps{}, {} tets left outside their ±3 % range",
+        last.sweeps,
+        if last.stalled { " (stalled)" } else { "" },
+        last.remaining
+    );
     Ok(())
 }
