@@ -650,6 +650,21 @@ impl SkinBody {
                 });
             }
         }
+        if stats.projection.inverted_after > 0 {
+            let ratios = self.tet_volume_ratios();
+            let (tet, ratio) = ratios
+                .iter()
+                .copied()
+                .enumerate()
+                .find(|&(_, r)| r <= 0.0)
+                .unwrap_or((0, 0.0));
+            return Err(SkinError::Crushed {
+                count: stats.projection.inverted_after,
+                tet,
+                ratio,
+                step: self.steps,
+            });
+        }
         stats.volume = self.total_volume();
         Ok(stats)
     }
@@ -683,6 +698,46 @@ mod tests {
                 body.external_force[i as usize] =
                     -0.5 * DVec3::new(p.x, 0.0, p.z).normalize_or_zero();
             }
+        }
+    }
+
+    /// A load the tissue cannot carry (about 50 kPa on a band, ten times the skin bench's
+    /// squeeze) crushes it through its layers: the step that leaves a tet inverted after the
+    /// constraint is an error naming the tet, not a silent result. The bench's load is not.
+    #[test]
+    fn a_crushing_load_is_an_error_naming_an_inverted_tet() {
+        let (mut body, ids) = tube_body(32, 24);
+        let mut crushed = None;
+        for _ in 0..180 {
+            for &i in &ids {
+                let p = body.x[i as usize];
+                if (p.y - 0.15).abs() < 0.015 {
+                    body.external_force[i as usize] =
+                        -5.0 * DVec3::new(p.x, 0.0, p.z).normalize_or_zero();
+                }
+            }
+            match body.step(1.0 / 60.0) {
+                Ok(_) => {}
+                Err(e) => {
+                    crushed = Some(e);
+                    break;
+                }
+            }
+        }
+        match crushed {
+            Some(SkinError::Crushed {
+                count, tet, ratio, ..
+            }) => {
+                assert!(count > 0 && ratio <= 0.0, "{count} {ratio}");
+                assert!(body.tet_volume_ratios()[tet] <= 0.0);
+            }
+            other => panic!("expected a crushed tissue, got {other:?}"),
+        }
+        let (mut body, ids) = tube_body(32, 24);
+        for _ in 0..60 {
+            squeeze(&mut body, &ids);
+            body.step(1.0 / 60.0)
+                .expect("the bench's squeeze is carried");
         }
     }
 

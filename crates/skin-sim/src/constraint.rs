@@ -316,6 +316,9 @@ pub struct ProjectionStats {
     pub remaining: usize,
     /// Tets that were inverted (`V ≤ 0`) before projection.
     pub inverted_before: usize,
+    /// Tets still inverted (`V ≤ 0`) after the last sweep: the constraint could not separate
+    /// the layers there (a load the tissue cannot carry).
+    pub inverted_after: usize,
     /// The sweeps stopped because the last one met at least [`STALL_RATIO`] of the violation
     /// of the one before.
     pub stalled: bool,
@@ -470,21 +473,18 @@ pub fn project_volumes_with(
         last_violation = violation;
     }
     // a tet found inside its range (relative 1e-12) and untouched since is inside at 1e-9
-    stats.remaining = tets
-        .iter()
-        .enumerate()
-        .filter(|(t, tet)| {
-            if entry_volume[*t].is_nan() {
-                return false;
-            }
-            let (lo, hi) = ((1.0 - c) * rest_volume[*t], (1.0 + e) * rest_volume[*t]);
-            if lo > 0.0 && hi > 0.0 && !dirty(*t, tet, moved, checked, outside) {
-                return false;
-            }
-            let v = tet_volume(&tet.map(|i| x[i as usize]));
-            v < lo * (1.0 - 1e-9) || v > hi * (1.0 + 1e-9)
-        })
-        .count();
+    for (t, tet) in tets.iter().enumerate() {
+        if entry_volume[t].is_nan() {
+            continue;
+        }
+        let (lo, hi) = ((1.0 - c) * rest_volume[t], (1.0 + e) * rest_volume[t]);
+        if lo > 0.0 && hi > 0.0 && !dirty(t, tet, moved, checked, outside) {
+            continue;
+        }
+        let v = tet_volume(&tet.map(|i| x[i as usize]));
+        stats.remaining += usize::from(v < lo * (1.0 - 1e-9) || v > hi * (1.0 + 1e-9));
+        stats.inverted_after += usize::from(v <= 0.0);
+    }
     stats
 }
 

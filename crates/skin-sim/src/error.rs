@@ -67,6 +67,20 @@ pub enum SkinError {
         /// The step number.
         step: u64,
     },
+    /// The geometric constraint left tets inverted: the layers pass through each other.
+    #[error(
+        "after step {step} the geometric constraint left {count} tets inverted (first: tet {tet}, volume {ratio:.3}× its rest volume): the tissue is crushed through its layers; lower the load on the skin (a garment's tightness, external forces) or dt, or stiffen the tissue"
+    )]
+    Crushed {
+        /// Tets inverted after the constraint.
+        count: usize,
+        /// The lowest-numbered of them.
+        tet: usize,
+        /// Its volume over its rest volume (≤ 0).
+        ratio: f64,
+        /// The step number.
+        step: u64,
+    },
     /// The linear solve failed.
     #[error("implicit solve failed: {0}")]
     Solve(#[from] snug_numerics::solve::SolveError),

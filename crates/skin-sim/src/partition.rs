@@ -498,16 +498,15 @@ pub fn project_volumes_split(
                 .iter()
                 .all(|&i| ws.moved[i as usize + base] < ws.checked[t])
     };
-    stats.remaining = (0..nt)
-        .filter(|&t| {
-            let (lo, hi) = ((1.0 - c) * ws.rest[t], (1.0 + e) * ws.rest[t]);
-            if lo > 0.0 && hi > 0.0 && untouched(t) {
-                return false;
-            }
-            let v = tet_volume(&positions(t));
-            v < lo * (1.0 - 1e-9) || v > hi * (1.0 + 1e-9)
-        })
-        .count();
+    for t in 0..nt {
+        let (lo, hi) = ((1.0 - c) * ws.rest[t], (1.0 + e) * ws.rest[t]);
+        if lo > 0.0 && hi > 0.0 && untouched(t) {
+            continue;
+        }
+        let v = tet_volume(&positions(t));
+        stats.remaining += usize::from(v < lo * (1.0 - 1e-9) || v > hi * (1.0 + 1e-9));
+        stats.inverted_after += usize::from(v <= 0.0);
+    }
     for (k, &v) in part.perm.iter().enumerate() {
         x[v as usize] = ws.x[k];
     }
