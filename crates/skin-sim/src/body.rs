@@ -701,9 +701,10 @@ mod tests {
         }
     }
 
-    /// A load the tissue cannot carry (about 50 kPa on a band, ten times the skin bench's
-    /// squeeze) crushes it through its layers: the step that leaves a tet inverted after the
-    /// constraint is an error naming the tet, not a silent result. The bench's load is not.
+    /// A load the tissue cannot carry (5 N per skin vertex on a band, about 85 kPa, ten times
+    /// the skin bench's squeeze) crushes it through its layers: the step that leaves a tet
+    /// inverted after the constraint is an error naming the tet, not a silent result. The
+    /// bench's load is not.
     #[test]
     fn a_crushing_load_is_an_error_naming_an_inverted_tet() {
         let (mut body, ids) = tube_body(32, 24);
