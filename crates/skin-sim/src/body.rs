@@ -692,11 +692,17 @@ mod tests {
 
     /// Pushes the skin vertices `ids` within 3 cm of height 0.15 m towards the axis (0.5 N).
     fn squeeze(body: &mut SkinBody, ids: &[u32]) {
+        press(body, ids, 0.03, 0.5);
+    }
+
+    /// Pushes the skin vertices `ids` within `half_width` of height 0.15 m towards the axis
+    /// with `load` newtons each.
+    fn press(body: &mut SkinBody, ids: &[u32], half_width: f64, load: f64) {
         for &i in ids {
             let p = body.x[i as usize];
-            if (p.y - 0.15).abs() < 0.03 {
+            if (p.y - 0.15).abs() < half_width {
                 body.external_force[i as usize] =
-                    -0.5 * DVec3::new(p.x, 0.0, p.z).normalize_or_zero();
+                    -load * DVec3::new(p.x, 0.0, p.z).normalize_or_zero();
             }
         }
     }
@@ -710,13 +716,7 @@ mod tests {
         let (mut body, ids) = tube_body(32, 24);
         let mut crushed = None;
         for _ in 0..180 {
-            for &i in &ids {
-                let p = body.x[i as usize];
-                if (p.y - 0.15).abs() < 0.015 {
-                    body.external_force[i as usize] =
-                        -5.0 * DVec3::new(p.x, 0.0, p.z).normalize_or_zero();
-                }
-            }
+            press(&mut body, &ids, 0.015, 5.0);
             match body.step(1.0 / 60.0) {
                 Ok(_) => {}
                 Err(e) => {

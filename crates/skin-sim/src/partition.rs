@@ -620,55 +620,12 @@ mod tests {
         }
         assert!(tets.len() >= PAR_MIN, "exercise the parallel path");
         let part = TetPartition::new(&tets, &x0, &inv);
-        // the serial sweep in the split's order, then the (skipped) frozen tets
-        let mut order = part.tet_order().to_vec();
-        let frozen = tets.len() - order.len();
+        let frozen = tets.len() - part.tet_order().len();
         assert!(frozen >= 400, "{frozen} frozen tets");
-        order.extend((0..tets.len() as u32).filter(|t| !part.tet_order().contains(t)));
-        let otets: Vec<[u32; 4]> = order.iter().map(|&t| tets[t as usize]).collect();
-        let orest: Vec<f64> = order.iter().map(|&t| rest[t as usize]).collect();
+        let lattice = (x0, inv, tets, rest);
         for mode in [LambdaSolve::ExactCubic, LambdaSolve::Linearised] {
-            let (mut xa, mut da) = (x0.clone(), vec![DVec3::ZERO; x0.len()]);
-            let sa = project_volumes(
-                &mut xa,
-                &inv,
-                &otets,
-                &orest,
-                0.03,
-                0.02,
-                mode,
-                4,
-                Some(&mut da),
-            );
+            let sa = split_is_serial_in_its_order(&part, &lattice, 0.02, mode, 4);
             assert!(sa.violating > 500 && sa.sweeps > 2, "{sa:?}");
-            for threads in [1, 2] {
-                let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(threads)
-                    .build()
-                    .expect("pool");
-                let (mut xb, mut db) = (x0.clone(), vec![DVec3::ZERO; x0.len()]);
-                let sb = pool.install(|| {
-                    project_volumes_split(
-                        &mut SplitWorkspace::default(),
-                        &part,
-                        &mut xb,
-                        &inv,
-                        &tets,
-                        &rest,
-                        0.03,
-                        0.02,
-                        mode,
-                        4,
-                        Some(&mut db),
-                    )
-                });
-                assert_eq!(sa, sb, "{mode:?}, {threads} threads");
-                assert!(
-                    bits(&xa) == bits(&xb),
-                    "{mode:?}, {threads} threads: positions"
-                );
-                assert!(bits(&da) == bits(&db), "{mode:?}, {threads} threads: dx");
-            }
         }
     }
 
@@ -691,49 +648,67 @@ mod tests {
             }
         }
         let part = TetPartition::new(&tets, &x0, &inv);
+        let lattice = (x0, inv, tets, rest);
+        let sa = split_is_serial_in_its_order(&part, &lattice, 0.03, LambdaSolve::ExactCubic, 16);
+        assert!(sa.stalled && sa.sweeps < 16 && sa.remaining > 0, "{sa:?}");
+    }
+
+    /// Runs the serial sweep over the tets in `part`'s order (then the frozen ones) and the
+    /// split with one and with two threads into `[0.97, 1 + e]·V₀`, asserts that they agree
+    /// bit for bit (statistics, positions, displacements), and returns the statistics.
+    fn split_is_serial_in_its_order(
+        part: &TetPartition,
+        (x0, inv, tets, rest): &Lattice,
+        e: f64,
+        mode: LambdaSolve,
+        sweeps: usize,
+    ) -> ProjectionStats {
         let mut order = part.tet_order().to_vec();
         order.extend((0..tets.len() as u32).filter(|t| !part.tet_order().contains(t)));
         let otets: Vec<[u32; 4]> = order.iter().map(|&t| tets[t as usize]).collect();
         let orest: Vec<f64> = order.iter().map(|&t| rest[t as usize]).collect();
-        let mut xa = x0.clone();
+        let (mut xa, mut da) = (x0.to_vec(), vec![DVec3::ZERO; x0.len()]);
         let sa = project_volumes(
             &mut xa,
-            &inv,
+            inv,
             &otets,
             &orest,
             0.03,
-            0.03,
-            LambdaSolve::ExactCubic,
-            16,
-            None,
+            e,
+            mode,
+            sweeps,
+            Some(&mut da),
         );
-        assert!(sa.stalled && sa.sweeps < 16 && sa.remaining > 0, "{sa:?}");
         for threads in [1, 2] {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
                 .expect("pool");
-            let mut xb = x0.clone();
+            let (mut xb, mut db) = (x0.to_vec(), vec![DVec3::ZERO; x0.len()]);
             let sb = pool.install(|| {
                 project_volumes_split(
                     &mut SplitWorkspace::default(),
-                    &part,
+                    part,
                     &mut xb,
-                    &inv,
-                    &tets,
-                    &rest,
+                    inv,
+                    tets,
+                    rest,
                     0.03,
-                    0.03,
-                    LambdaSolve::ExactCubic,
-                    16,
-                    None,
+                    e,
+                    mode,
+                    sweeps,
+                    Some(&mut db),
                 )
             });
-            assert_eq!(sa, sb, "{threads} threads");
-            assert!(bits(&xa) == bits(&xb), "{threads} threads: positions");
+            assert_eq!(sa, sb, "{mode:?}, {threads} threads");
+            assert!(
+                bits(&xa) == bits(&xb),
+                "{mode:?}, {threads} threads: positions"
+            );
+            assert!(bits(&da) == bits(&db), "{mode:?}, {threads} threads: dx");
         }
+        sa
     }
-
     /// A vertex fixed when the partition was built and freed since: the split cannot know
     /// its tets, so the serial sweep (in tet-id order) runs instead, bit for bit.
     #[test]
