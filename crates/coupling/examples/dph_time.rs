@@ -2,11 +2,19 @@
 //! repetitions of refit + `query_batch` (20k points), refit alone and serial queries. The
 //! minimum is robust to the preemption of a loaded machine.
 //!
+//! Two more lines measure the floor of the per-point work with this design: with every
+//! point's answer triangle already known (points ordered by it), `Dph::closest_from` (the
+//! exact closest point, the one-ring refinement and the sign: what a query still does once it
+//! has found its prism) and the exact closest point alone, both on the rayon pool like
+//! `query_batch`. Whatever locates the prisms comes on top of these and of the refit.
+//!
 //! `cargo run --release -p coupling --example dph_time [reps]`
 
 #![allow(missing_docs)]
 
-use coupling::dph::{Dph, PrismBand};
+use coupling::dph::{Dph, PrismBand, closest_point_on_triangle};
+use glam::DVec3;
+use rayon::prelude::*;
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -29,7 +37,22 @@ fn main() {
     let mut dph = Dph::build(&positions, &triangles, band).expect("build");
     let points = band_points(&positions, &triangles, band, POINTS);
     let mut out = Vec::with_capacity(POINTS);
+    // The answers, ordered by triangle, for the floor lines.
+    dph.query_batch(&points, &mut out);
+    let mut known: Vec<(DVec3, u32)> = points
+        .iter()
+        .zip(&out)
+        .filter_map(|(&p, h)| h.map(|h| (p, h.triangle)))
+        .collect();
+    known.sort_by_key(|&(_, t)| t);
+    let corners: Vec<[DVec3; 3]> = triangles
+        .iter()
+        .map(|t| t.map(|i| positions[i as usize]))
+        .collect();
+    let mut floor_out = vec![None; known.len()];
+    let mut closest_out = vec![DVec3::ZERO; known.len()];
     let (mut both, mut refit, mut serial) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut floor, mut closest) = (Vec::new(), Vec::new());
     // Every vertex moves between two refits (dph_scene::refit_frames).
     let frames = refit_frames(&positions);
     for _ in 0..reps {
@@ -44,22 +67,46 @@ fn main() {
             black_box(dph.query(*p));
         }
         let t3 = Instant::now();
+        floor_out
+            .par_iter_mut()
+            .zip(known.par_iter())
+            .with_min_len(512)
+            .for_each(|(o, &(p, t))| *o = dph.closest_from(p, t));
+        black_box(&floor_out);
+        let t4 = Instant::now();
+        closest_out
+            .par_iter_mut()
+            .zip(known.par_iter())
+            .with_min_len(512)
+            .for_each(|(o, &(p, t))| {
+                let [a, b, c] = corners[t as usize];
+                *o = closest_point_on_triangle(p, a, b, c).point;
+            });
+        black_box(&closest_out);
+        let t5 = Instant::now();
         both.push((t1 - t0).as_secs_f64() * 1e3);
         refit.push((t2 - t1).as_secs_f64() * 1e3);
         serial.push((t3 - t2).as_secs_f64() * 1e3);
+        floor.push((t4 - t3).as_secs_f64() * 1e3);
+        closest.push((t5 - t4).as_secs_f64() * 1e3);
     }
     let misses = out.iter().filter(|o| o.is_none()).count();
     for (name, t) in [
         ("refit + query_batch 20k", both),
         ("refit", refit),
         ("query serial 20k", serial),
+        ("floor: closest_from known", floor),
+        ("floor: closest point only", closest),
     ] {
         let (min, med) = stats(t);
-        println!("{name:>24}: min {min:.3} ms, median {med:.3} ms");
+        println!("{name:>26}: min {min:.3} ms, median {med:.3} ms");
     }
     println!(
-        "{} triangles, {} nodes, {misses} points without a hit",
+        "{} triangles, {} nodes, {misses} points without a hit; the floor lines run {} points \
+         on {} threads",
         triangles.len(),
-        dph.node_count()
+        dph.node_count(),
+        known.len(),
+        rayon::current_num_threads()
     );
 }

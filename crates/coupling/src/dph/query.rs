@@ -195,6 +195,27 @@ impl Dph {
         Some(self.finish(p, t, h, cp, best_d2))
     }
 
+    /// The exact signed closest point of `triangle` to `p`, refined over the one-ring as
+    /// [`Dph::query`] finishes (up to four steps to a closer triangle around the closest
+    /// point's edge or vertex), with the same sign rule. No prism or band test: this is the
+    /// part of a query that remains once the winning prism is known, so
+    /// `closest_from(p, query(p)?.triangle)` gives `query(p)` again, and a caller that
+    /// tracks a point over small motions can start from the last answer. The benches use it
+    /// to measure that remainder (docs/benchmarks.md). `None` if `p` is not finite or
+    /// `triangle` is out of range.
+    #[must_use]
+    pub fn closest_from(&self, p: DVec3, triangle: u32) -> Option<SurfaceHit> {
+        if !p.is_finite() {
+            return None;
+        }
+        let tri = *self.triangles.get(triangle as usize)?;
+        let [a, b, c] = tri.map(|i| self.positions[i as usize]);
+        let cp = closest_point_on_triangle(p, a, b, c);
+        let d2 = (p - cp.point).length_squared();
+        let h = self.face_normals[triangle as usize].dot(p - a);
+        Some(self.finish(p, triangle, h, cp, d2))
+    }
+
     /// Among the prisms containing `p` (inside the root box), the triangle with the smallest
     /// exact distance: `(triangle, height over it, closest point, squared distance)`.
     #[inline]

@@ -547,6 +547,38 @@ fn batch_equals_single_queries_and_is_deterministic() {
 }
 
 #[test]
+fn closest_from_the_answer_gives_the_answer() {
+    // On a surface with creases, and from a neighbouring triangle.
+    let surface = cross_with_slot();
+    let band = PrismBand::new(0.004, 0.004).expect("band");
+    let dph = Dph::build(&surface.0, &surface.1, band).expect("build");
+    let pts = sample_points(&surface, band, 3000, 0, false, 21);
+    let (mut hits, mut walked) = (0, 0);
+    for p in pts {
+        let Some(h) = dph.query(p) else { continue };
+        hits += 1;
+        assert_eq!(dph.closest_from(p, h.triangle), Some(h));
+        // Started from a triangle sharing a vertex, the one-ring walk gets no farther away
+        // than that triangle, and usually back to the answer.
+        let v = surface.1[h.triangle as usize][0];
+        let start = (0..surface.1.len() as u32)
+            .find(|&t| t != h.triangle && surface.1[t as usize].contains(&v))
+            .expect("a vertex has more than one triangle");
+        let from = dph.closest_from(p, start).expect("in range");
+        let [a, b, c] = surface.1[start as usize].map(|i| surface.0[i as usize]);
+        let d0 = (closest_point_on_triangle(p, a, b, c).point - p).length();
+        assert!(from.signed_distance.abs() <= d0 + 1e-15);
+        if from == h {
+            walked += 1;
+        }
+    }
+    assert!(hits > 2500, "{hits}");
+    assert!(walked * 2 > hits, "{walked} of {hits}");
+    assert_eq!(dph.closest_from(DVec3::NAN, 0), None);
+    assert_eq!(dph.closest_from(DVec3::ZERO, surface.1.len() as u32), None);
+}
+
+#[test]
 fn hit_fields_are_consistent() {
     let surface = icosphere(2, 1.0);
     let band = PrismBand::new(0.1, 0.1).expect("band");
