@@ -15,6 +15,7 @@ use snug_numerics::solve::SolveError;
 use snug_numerics::sparse::BlockPattern;
 use std::collections::HashMap;
 use std::sync::Arc;
+use std::time::Instant;
 
 /// Elements per rayon task in the per-triangle kernel.
 const TRI_CHUNK: usize = 512;
@@ -980,6 +981,7 @@ impl Cloth {
         self.apply_morph(t1)?;
         let s = self.params.rest_scale(t1);
         let mem = self.membrane();
+        let t_assembly = Instant::now();
         // 1. Per-triangle kernels, in parallel, into per-element buffers.
         {
             let (x, v) = (&self.x, &self.v);
@@ -1091,6 +1093,7 @@ impl Cloth {
         let time = self.time;
         self.system.apply_direction_constraints(&self.contacts);
         self.contacts.clear();
+        let t_solve = Instant::now();
         let info = if self.params.solver == LinearSolver::Cholesky {
             self.solve_cholesky()
         } else {
@@ -1109,6 +1112,7 @@ impl Cloth {
             },
             source => ClothError::Solver { time, source },
         })?;
+        let t_done = Instant::now();
         self.system.finish_direction_constraints(&mut self.dv);
         self.contact_forces.clear();
         self.system
@@ -1130,6 +1134,8 @@ impl Cloth {
             iterations: info.iterations,
             relative_residual: info.relative_residual,
             rest_scale: s,
+            assembly_seconds: (t_solve - t_assembly).as_secs_f64(),
+            solve_seconds: (t_done - t_solve).as_secs_f64(),
         })
     }
 }
@@ -1217,6 +1223,32 @@ mod tests {
             (e / exact - 1.0).abs() < 0.005,
             "bending energy {e} vs {exact}"
         );
+    }
+
+    /// A step reports its assembly and solve times, each positive and together within the
+    /// step's wall time.
+    #[test]
+    fn step_reports_its_phase_times() {
+        let g = garments::band(0.5, 0.05, 0.0125, 0.08, Placement::default()).expect("band");
+        let fabric = Fabric::preset("cotton").expect("cotton");
+        for solver in [
+            LinearSolver::Cholesky,
+            LinearSolver::Cg(snug_numerics::solve::CgSettings::default()),
+        ] {
+            let params = ClothParams {
+                solver,
+                ..ClothParams::default()
+            };
+            let mut cloth = Cloth::from_garment(g.clone(), fabric.clone(), params).expect("build");
+            let t = Instant::now();
+            let s = cloth.step(1.0 / 60.0).expect("step");
+            let wall = t.elapsed().as_secs_f64();
+            assert!(s.assembly_seconds > 0.0 && s.solve_seconds > 0.0, "{s:?}");
+            assert!(
+                s.assembly_seconds + s.solve_seconds <= wall,
+                "{s:?} vs {wall}"
+            );
+        }
     }
 
     /// The implicit step pushes with the exact bending force although its matrix lumps the

@@ -280,4 +280,10 @@ pub struct ClothStepStats {
     pub relative_residual: f64,
     /// Rest scale used in the step (size factor × fit-in).
     pub rest_scale: f64,
+    /// Seconds in the force kernels and the assembly of the implicit system (its matrix and
+    /// right-hand side), before the solve.
+    pub assembly_seconds: f64,
+    /// Seconds in the linear solve (with the Cholesky factorisation, when that is the
+    /// solver).
+    pub solve_seconds: f64,
 }
