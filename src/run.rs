@@ -9,7 +9,6 @@ use serde::Serialize;
 use skin_sim::layers::MorphTargets;
 use skin_sim::{SkinBody, TetLayerBuilder};
 use snug_numerics::implicit::LinearSolver;
-use snug_numerics::solve::CgSettings;
 use snug_output::{
     ColourMap, Colouring, GlbAnimation, GlbMesh, Legend, MeshLayer, RenderScene, View, VtuWriter,
 };
@@ -206,16 +205,6 @@ fn percentile(values: &[f64], q: f64) -> f64 {
         .unwrap_or(0.0)
 }
 
-/// The skin's CG in the runner: relative tolerance 1e-4, and an absolute floor of 3 µm/s RMS
-/// (near equilibrium the relative test alone asked for 35 iterations a step on the bracelet;
-/// with the floor 20, results within the run-to-run spread of the exact Cholesky solve:
-/// docs/benchmarks.md, "Skin CG stopping rule").
-pub const SKIN_CG: CgSettings = CgSettings {
-    tolerance: 1e-4,
-    max_iterations: 300,
-    absolute_tolerance: 3e-6,
-};
-
 /// Builds the soft-tissue body of a scene.
 pub fn build_body(scene: &Scene) -> Result<SkinBody> {
     let targets = match &scene.body.shape {
@@ -242,7 +231,7 @@ pub fn build_body(scene: &Scene) -> Result<SkinBody> {
     let mut body =
         SkinBody::new(mesh, scene.body.material.clone()).context("in `body.material`")?;
     body.set_linear_solver(match scene.body.solver {
-        SolverSpec::Cg => LinearSolver::Cg(SKIN_CG),
+        SolverSpec::Cg => LinearSolver::Cg(skin_sim::DEFAULT_CG),
         SolverSpec::Cholesky => LinearSolver::Cholesky,
     });
     Ok(body)

@@ -120,6 +120,19 @@ const NONE: u32 = u32::MAX;
 /// (over 1.0, 1.2, 1.6) on the bench's arm and torso (docs/benchmarks.md, "Skin step").
 pub const SSOR_OMEGA: f64 = 1.4;
 
+/// The default stopping rule of the skin's PCG: a relative tolerance of 1e-4 on the
+/// preconditioned residual, or an RMS velocity error of at most 3 µm/s (the absolute floor of
+/// [`CgSettings::absolute_tolerance`]), at most 300 iterations. Near equilibrium the
+/// right-hand side is small and the relative test alone asks for errors far below anything
+/// visible; with the floor the coupled scenes' results stay within the run-to-run spread of
+/// the exact Cholesky solve (docs/benchmarks.md, "Skin CG stopping rule"). The scene runner
+/// uses the same rule.
+pub const DEFAULT_CG: CgSettings = CgSettings {
+    tolerance: 1e-4,
+    max_iterations: 300,
+    absolute_tolerance: 3e-6,
+};
+
 impl SkinBody {
     /// Builds the engine from a mesh and material (validated).
     pub fn new(mut mesh: TissueMesh, material: TissueMaterial) -> Result<Self, SkinError> {
@@ -300,11 +313,7 @@ impl SkinBody {
             external_stiffness: vec![DMat3::ZERO; n],
             global_k: 1e3 * material.global_volume_modulus_kpa * rest_volume,
             material,
-            solver: LinearSolver::Cg(CgSettings {
-                tolerance: 1e-5,
-                max_iterations: 300,
-                absolute_tolerance: 0.0,
-            }),
+            solver: LinearSolver::Cg(DEFAULT_CG),
             system: {
                 let mut s = ImplicitSystem::new(pattern);
                 s.set_preconditioner(Preconditioner::BlockSsorBisected(SSOR_OMEGA));
@@ -337,8 +346,8 @@ impl SkinBody {
         })
     }
 
-    /// Chooses the linear solver (default: PCG, tolerance 1e-5, warm-started from the previous
-    /// step's Δv; faster than Cholesky here, see docs/benchmarks.md).
+    /// Chooses the linear solver (default: PCG with [`DEFAULT_CG`], warm-started from the
+    /// previous steps' Δv; faster than Cholesky here, see docs/benchmarks.md).
     pub fn set_linear_solver(&mut self, solver: LinearSolver) {
         self.solver = solver;
     }
