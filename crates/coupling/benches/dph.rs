@@ -118,21 +118,11 @@ fn bench(c: &mut Criterion) {
     // is known (points ordered by it): `closest_from` (exact closest point, one-ring, sign,
     // the hit written out), and the exact closest point alone. Locating the prisms and the
     // refit come on top.
-    dph.query_batch(&points, &mut out);
-    let mut known: Vec<(DVec3, u32)> = points
-        .iter()
-        .zip(&out)
-        .filter_map(|(&p, h)| h.map(|h| (p, h.triangle)))
-        .collect();
-    known.sort_by_key(|&(_, t)| t);
+    let known = known_answers(&dph, &points);
     let mut floor_out = vec![None; known.len()];
     g.bench_function("floor: closest_from the known triangle 20k (rayon)", |b| {
         b.iter(|| {
-            floor_out
-                .par_iter_mut()
-                .zip(known.par_iter())
-                .with_min_len(512)
-                .for_each(|(o, &(p, t))| *o = dph.closest_from(p, t));
+            floor_closest_from(&dph, &known, &mut floor_out);
             black_box(&floor_out);
         });
     });
@@ -143,14 +133,7 @@ fn bench(c: &mut Criterion) {
     let mut closest_out = vec![DVec3::ZERO; known.len()];
     g.bench_function("floor: exact closest point only 20k (rayon)", |b| {
         b.iter(|| {
-            closest_out
-                .par_iter_mut()
-                .zip(known.par_iter())
-                .with_min_len(512)
-                .for_each(|(o, &(p, t))| {
-                    let [a, b, c] = corners[t as usize];
-                    *o = closest_point_on_triangle(p, a, b, c).point;
-                });
+            floor_closest_point(&corners, &known, &mut closest_out);
             black_box(&closest_out);
         });
     });

@@ -12,9 +12,8 @@
 
 #![allow(missing_docs)]
 
-use coupling::dph::{Dph, PrismBand, closest_point_on_triangle};
+use coupling::dph::{Dph, PrismBand};
 use glam::DVec3;
-use rayon::prelude::*;
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -37,14 +36,7 @@ fn main() {
     let mut dph = Dph::build(&positions, &triangles, band).expect("build");
     let points = band_points(&positions, &triangles, band, POINTS);
     let mut out = Vec::with_capacity(POINTS);
-    // The answers, ordered by triangle, for the floor lines.
-    dph.query_batch(&points, &mut out);
-    let mut known: Vec<(DVec3, u32)> = points
-        .iter()
-        .zip(&out)
-        .filter_map(|(&p, h)| h.map(|h| (p, h.triangle)))
-        .collect();
-    known.sort_by_key(|&(_, t)| t);
+    let known = known_answers(&dph, &points);
     let corners: Vec<[DVec3; 3]> = triangles
         .iter()
         .map(|t| t.map(|i| positions[i as usize]))
@@ -67,21 +59,10 @@ fn main() {
             black_box(dph.query(*p));
         }
         let t3 = Instant::now();
-        floor_out
-            .par_iter_mut()
-            .zip(known.par_iter())
-            .with_min_len(512)
-            .for_each(|(o, &(p, t))| *o = dph.closest_from(p, t));
+        floor_closest_from(&dph, &known, &mut floor_out);
         black_box(&floor_out);
         let t4 = Instant::now();
-        closest_out
-            .par_iter_mut()
-            .zip(known.par_iter())
-            .with_min_len(512)
-            .for_each(|(o, &(p, t))| {
-                let [a, b, c] = corners[t as usize];
-                *o = closest_point_on_triangle(p, a, b, c).point;
-            });
+        floor_closest_point(&corners, &known, &mut closest_out);
         black_box(&closest_out);
         let t5 = Instant::now();
         both.push((t1 - t0).as_secs_f64() * 1e3);

@@ -1,8 +1,9 @@
 //! The DPH bench scene, shared by `benches/dph.rs` and `examples/dph_time.rs`: the
 //! "bracelet arm" capsule skin and seeded query points inside its band.
 
-use coupling::dph::PrismBand;
+use coupling::dph::{Dph, PrismBand, SurfaceHit, closest_point_on_triangle};
 use glam::DVec3;
+use rayon::prelude::*;
 
 pub const RADIUS: f64 = 0.04;
 pub const LENGTH: f64 = 0.30;
@@ -93,4 +94,38 @@ pub fn band_points(p: &[DVec3], t: &[[u32; 3]], band: PrismBand, n: usize) -> Ve
             a + u * (b - a) + v * (c - a) + h * n
         })
         .collect()
+}
+
+/// The points that have an answer, each with its answer triangle, ordered by triangle (the
+/// input of the floor measurements: the work a query still does once it knows its prism).
+pub fn known_answers(dph: &Dph, points: &[DVec3]) -> Vec<(DVec3, u32)> {
+    let mut out = Vec::with_capacity(points.len());
+    dph.query_batch(points, &mut out);
+    let mut known: Vec<(DVec3, u32)> = points
+        .iter()
+        .zip(&out)
+        .filter_map(|(&p, h)| h.map(|h| (p, h.triangle)))
+        .collect();
+    known.sort_by_key(|&(_, t)| t);
+    known
+}
+
+/// Floor 1: `Dph::closest_from` the known triangle of every point, on the rayon pool in
+/// chunks like `query_batch`.
+pub fn floor_closest_from(dph: &Dph, known: &[(DVec3, u32)], out: &mut [Option<SurfaceHit>]) {
+    out.par_iter_mut()
+        .zip(known.par_iter())
+        .with_min_len(512)
+        .for_each(|(o, &(p, t))| *o = dph.closest_from(p, t));
+}
+
+/// Floor 2: the exact closest point on the known triangle alone (`corners` by triangle).
+pub fn floor_closest_point(corners: &[[DVec3; 3]], known: &[(DVec3, u32)], out: &mut [DVec3]) {
+    out.par_iter_mut()
+        .zip(known.par_iter())
+        .with_min_len(512)
+        .for_each(|(o, &(p, t))| {
+            let [a, b, c] = corners[t as usize];
+            *o = closest_point_on_triangle(p, a, b, c).point;
+        });
 }
