@@ -91,6 +91,10 @@ pub struct PhaseDetail {
     pub skin_assembly: f64,
     pub skin_solve: f64,
     pub cloth_step: f64,
+    /// Of `cloth_step`: force kernels and assembly.
+    pub cloth_assembly: f64,
+    /// Of `cloth_step`: the linear solve.
+    pub cloth_solve: f64,
     pub dph_refit: f64,
     pub exchange: f64,
 }
@@ -740,6 +744,8 @@ pub fn run(
         d.skin_assembly += st.skin_assembly_seconds;
         d.skin_solve += st.skin_solve_seconds;
         d.cloth_step += st.cloth_seconds;
+        d.cloth_assembly += st.cloth_assembly_seconds;
+        d.cloth_solve += st.cloth_solve_seconds;
         d.dph_refit += st.refit_seconds;
         d.exchange += st.exchange_seconds;
         solver_iterations += st.skin_solver_iterations;

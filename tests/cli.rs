@@ -66,11 +66,17 @@ fn bracelet_runs_and_writes_outputs() {
         "skin_assembly",
         "skin_solve",
         "cloth_step",
+        "cloth_assembly",
+        "cloth_solve",
         "dph_refit",
         "exchange",
     ] {
         assert!(secs(detail, k) > 0.0, "phase_detail_seconds.{k}: {detail}");
     }
+    assert!(
+        secs(detail, "cloth_assembly") + secs(detail, "cloth_solve") <= secs(detail, "cloth_step"),
+        "{detail}"
+    );
     assert!(
         skin <= secs(phase, "forces_integrator"),
         "{detail} vs {phase}"

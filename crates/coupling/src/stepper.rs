@@ -143,6 +143,10 @@ pub struct CoupledStepStats {
     pub skin_solve_seconds: f64,
     /// Of `forces_integrator_seconds`: the cloth step (on its own thread, beside the skin's).
     pub cloth_seconds: f64,
+    /// Of `cloth_seconds`: the cloth's force kernels and system assembly.
+    pub cloth_assembly_seconds: f64,
+    /// Of `cloth_seconds`: the cloth's linear solve.
+    pub cloth_solve_seconds: f64,
     /// Of `collision_seconds`: the DPH refit (skin thread, after its step).
     pub refit_seconds: f64,
     /// Of `collision_seconds`: the exchange (cloth thread, after both steps).
@@ -177,7 +181,8 @@ enum ClothCmd {
 }
 
 enum ClothReply {
-    Stepped(f64),
+    /// The cloth step's wall time (s) and its statistics.
+    Stepped(f64, cloth_sim::ClothStepStats),
     Exchanged {
         dph: Box<Dph>,
         surface: SkinSurface,
@@ -362,9 +367,11 @@ impl CoupledStepper {
             .recv()
             .map_err(|_| CouplingError::Thread("cloth"))?
         {
-            ClothReply::Stepped(s) => {
+            ClothReply::Stepped(s, stats) => {
                 out.forces_integrator_seconds += s;
                 out.cloth_seconds = s;
+                out.cloth_assembly_seconds = stats.assembly_seconds;
+                out.cloth_solve_seconds = stats.solve_seconds;
             }
             ClothReply::Failed(e) => return Err(e),
             _ => return Err(CouplingError::Thread("cloth")),
@@ -653,11 +660,15 @@ fn cloth_worker(
             ClothCmd::Step(dt) => {
                 let t0 = Instant::now();
                 cloth.set_contact_constraints(holds.drain(..));
-                if let Err(e) = in_pool(|| cloth.step(dt)) {
-                    let _ = tx.send(ClothReply::Failed(e.into()));
-                    return;
+                match in_pool(|| cloth.step(dt)) {
+                    Ok(stats) => {
+                        let _ = tx.send(ClothReply::Stepped(t0.elapsed().as_secs_f64(), stats));
+                    }
+                    Err(e) => {
+                        let _ = tx.send(ClothReply::Failed(e.into()));
+                        return;
+                    }
                 }
-                let _ = tx.send(ClothReply::Stepped(t0.elapsed().as_secs_f64()));
             }
             ClothCmd::Exchange(dph, mut surface, dt) => {
                 let t0 = Instant::now();
