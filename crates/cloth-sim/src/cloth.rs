@@ -1225,8 +1225,8 @@ mod tests {
         );
     }
 
-    /// A step reports its assembly and solve times, each positive and together within the
-    /// step's wall time.
+    /// A step fills in its assembly and solve times (a smoke test of the fields, for both
+    /// solvers: each positive; their sum lies within the step's wall time by construction).
     #[test]
     fn step_reports_its_phase_times() {
         let g = garments::band(0.5, 0.05, 0.0125, 0.08, Placement::default()).expect("band");

@@ -281,7 +281,9 @@ pub struct ClothStepStats {
     /// Rest scale used in the step (size factor × fit-in).
     pub rest_scale: f64,
     /// Seconds in the force kernels and the assembly of the implicit system (its matrix and
-    /// right-hand side), before the solve.
+    /// right-hand side), with the prescribed rows and the contact constraints set up: all
+    /// from the first force kernel to the start of the solve (the rest-shape update before
+    /// it is not counted).
     pub assembly_seconds: f64,
     /// Seconds in the linear solve (with the Cholesky factorisation, when that is the
     /// solver).

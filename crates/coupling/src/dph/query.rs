@@ -197,12 +197,14 @@ impl Dph {
 
     /// The exact signed closest point of `triangle` to `p`, refined over the one-ring as
     /// [`Dph::query`] finishes (up to four steps to a closer triangle around the closest
-    /// point's edge or vertex), with the same sign rule. No prism or band test: this is the
-    /// part of a query that remains once the winning prism is known, so
-    /// `closest_from(p, query(p)?.triangle)` gives `query(p)` again, and a caller that
-    /// tracks a point over small motions can start from the last answer. The benches use it
-    /// to measure that remainder (docs/benchmarks.md). `None` if `p` is not finite or
-    /// `triangle` is out of range.
+    /// point's edge or vertex), with the same sign rule: the part of a query that remains once
+    /// its winning prism is known (the benches measure it, docs/benchmarks.md). Started from
+    /// the answer's triangle it gives [`Dph::query`]'s answer again, unless that query's walk
+    /// stopped at its four-step cap. It is a local answer: no prism or band test, and the walk
+    /// stops at once when the closest point of `triangle` is interior to its face, so a caller
+    /// tracking a point from its last answer gets the closest point of that neighbourhood,
+    /// not necessarily of the surface. `None` if `p` is not finite or `triangle` is out of
+    /// range.
     #[must_use]
     pub fn closest_from(&self, p: DVec3, triangle: u32) -> Option<SurfaceHit> {
         if !p.is_finite() {
@@ -212,7 +214,10 @@ impl Dph {
         let [a, b, c] = tri.map(|i| self.positions[i as usize]);
         let cp = closest_point_on_triangle(p, a, b, c);
         let d2 = (p - cp.point).length_squared();
-        let h = self.face_normals[triangle as usize].dot(p - a);
+        // the height as the query computes it for a containing prism (same plane, same bits)
+        let h = self.leaves[self.tri_leaf[triangle as usize] as usize]
+            .face
+            .eval(p);
         Some(self.finish(p, triangle, h, cp, d2))
     }
 

@@ -558,16 +558,18 @@ fn closest_from_the_answer_gives_the_answer() {
         let Some(h) = dph.query(p) else { continue };
         hits += 1;
         assert_eq!(dph.closest_from(p, h.triangle), Some(h));
-        // Started from a triangle sharing a vertex, the one-ring walk gets no farther away
-        // than that triangle, and usually back to the answer.
+        // Started from a triangle sharing a vertex, the walk returns the exact distance of the
+        // triangle it names, never below the surface's true minimum, and usually the answer.
         let v = surface.1[h.triangle as usize][0];
         let start = (0..surface.1.len() as u32)
             .find(|&t| t != h.triangle && surface.1[t as usize].contains(&v))
             .expect("a vertex has more than one triangle");
         let from = dph.closest_from(p, start).expect("in range");
-        let [a, b, c] = surface.1[start as usize].map(|i| surface.0[i as usize]);
-        let d0 = (closest_point_on_triangle(p, a, b, c).point - p).length();
-        assert!(from.signed_distance.abs() <= d0 + 1e-15);
+        let [a, b, c] = surface.1[from.triangle as usize].map(|i| surface.0[i as usize]);
+        let exact = (closest_point_on_triangle(p, a, b, c).point - p).length();
+        assert_eq!(from.signed_distance.abs(), exact);
+        let truth = brute_force_closest(&surface.0, &surface.1, p).expect("bf");
+        assert!(from.signed_distance.abs() >= truth.signed_distance.abs() - 1e-15);
         if from == h {
             walked += 1;
         }
