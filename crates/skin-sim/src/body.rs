@@ -124,9 +124,10 @@ pub const SSOR_OMEGA: f64 = 1.4;
 /// preconditioned residual, or an RMS velocity error of at most 3 µm/s (the absolute floor of
 /// [`CgSettings::absolute_tolerance`]), at most 300 iterations. Near equilibrium the
 /// right-hand side is small and the relative test alone asks for errors far below anything
-/// visible; with the floor the coupled scenes' results stay within the run-to-run spread of
-/// the exact Cholesky solve (docs/benchmarks.md, "Skin CG stopping rule"). The scene runner
-/// uses the same rule.
+/// visible. Against the exact Cholesky solve over the 13 shipped scenes, the rule keeps p95
+/// pressure, volume change and p99 indentation within 3–7 % on average, but single-vertex
+/// maxima only within 10 % on average and 52 % at worst (docs/benchmarks.md, "Skin CG stopping
+/// rule" and session 9). The scene runner uses the same rule.
 pub const DEFAULT_CG: CgSettings = CgSettings {
     tolerance: 1e-4,
     max_iterations: 300,
