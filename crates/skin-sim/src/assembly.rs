@@ -20,7 +20,7 @@
 //! nothing is allocated after [`Assembly::new`]. Rows of constrained vertices (prescribed `Δv`,
 //! read by no solver) get only their mass block and a zero right-hand side.
 
-use crate::forces::{outer, tet_volume, tet_volume_gradient};
+use crate::forces::outer;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 use snug_numerics::implicit::ImplicitSystem;
@@ -108,6 +108,9 @@ pub(crate) struct Assembly {
     /// CSR over local rows: incident active tets, by tet id (empty for constrained rows).
     tet_ptr: Vec<u32>,
     row_tets: Vec<RowTet>,
+    /// Per tet, `(1/(6·V₀), √k)`: the constants of its kernel, so that a step divides by
+    /// nothing per tet (see [`Assembly::assemble`]).
+    tet_const: Vec<[f64; 2]>,
     /// Per tet, this step's [`TetRowData`] (zero for inactive tets).
     tet_pre: Vec<TetRowData>,
     row_constrained: Vec<bool>,
@@ -227,8 +230,13 @@ impl Assembly {
             *last = n as u32;
         }
         let ntets = tets.len();
+        let tet_const = tets
+            .iter()
+            .map(|t| [1.0 / (6.0 * t.rest), t.k.max(0.0).sqrt()])
+            .collect();
         Self {
             edges,
+            tet_const,
             tets,
             edge_ptr,
             row_edges,
@@ -243,34 +251,44 @@ impl Assembly {
     /// `A = M − h·D − h²·K` and `b = h·(f + h·K·v)` at `(inp.x, inp.v)` into `sys` (which it
     /// overwrites; constrained rows get only their mass block and a zero right-hand side).
     pub(crate) fn assemble(&mut self, sys: &mut ImplicitSystem, h: f64, inp: &RowInputs<'_>) {
-        // each tet's kernel once, in parallel
+        // each tet's kernel once, in parallel. With the unscaled gradients γ_a = 6·∂V/∂x_a
+        // (cross products), a = 1/(6V₀), b = √k and η = √(h² + h·ζ): c = 6V·a − 1,
+        // r = η·b/V₀, r·g_a = η·b·a·γ_a, force/r = −(b/η)(c + ζ·a·Σγ·v) and the K·v factor
+        // s·(g·v)/r = −(b/η)·a·Σγ·v. No division per tet.
         let (x, v, zv, h2) = (inp.x, inp.v, inp.volume_damping, h * h);
-        let tet = |(t, out): (&TetSpring, &mut TetRowData)| {
+        let eta = (h2 + h * zv).sqrt();
+        let inv_eta = 1.0 / eta;
+        let tet = |((t, &[a, b]), out): ((&TetSpring, &[f64; 2]), &mut TetRowData)| {
             if t.k == 0.0 {
                 return;
             }
             let p = t.v.map(|q| x[q as usize]);
-            let vel = t.v.map(|q| v[q as usize]);
-            let g = tet_volume_gradient(&p);
-            let c = (tet_volume(&p) - t.rest) / t.rest;
-            let gv: f64 = (0..4).map(|i| g[i].dot(vel[i])).sum();
-            let force = -(t.k * c + zv * t.k * gv / t.rest) / t.rest;
-            let s = -t.k / (t.rest * t.rest);
-            let r = (-(h2 + h * zv) * s).sqrt();
+            let (e1, e2, e3) = (p[1] - p[0], p[2] - p[0], p[3] - p[0]);
+            let (g1, g2, g3) = (e2.cross(e3), e3.cross(e1), e1.cross(e2));
+            let g = [-(g1 + g2 + g3), g1, g2, g3];
+            let c = e1.dot(g1) * a - 1.0;
+            let gv: f64 = (0..4).map(|i| g[i].dot(v[t.v[i] as usize])).sum();
+            let scale = eta * b * a;
+            let bi = b * inv_eta;
             *out = TetRowData {
-                rg: g.map(|gi| r * gi),
-                force: force / r,
-                kv: s * gv / r,
+                rg: g.map(|gi| scale * gi),
+                force: -bi * (c + zv * a * gv),
+                kv: -bi * a * gv,
             };
         };
         if self.tets.len() >= PAR_MIN {
             self.tets
                 .par_iter()
+                .zip(self.tet_const.par_iter())
                 .zip(self.tet_pre.par_iter_mut())
                 .with_min_len(256)
                 .for_each(tet);
         } else {
-            self.tets.iter().zip(self.tet_pre.iter_mut()).for_each(tet);
+            self.tets
+                .iter()
+                .zip(self.tet_const.iter())
+                .zip(self.tet_pre.iter_mut())
+                .for_each(tet);
         }
         let pattern = sys.pattern().clone();
         let (n, nnz) = (pattern.n(), pattern.nnz());
@@ -351,15 +369,16 @@ impl Assembly {
             if len <= f64::MIN_POSITIVE {
                 continue;
             }
-            let n = d / len;
+            let inv_len = 1.0 / len;
+            let n = d * inv_len;
             let kd = inp.edge_damping * e.k;
             let c = len - e.rest;
             let fe = -(e.k * c + kd * n.dot(v[i] - v[j])) * n;
-            let q = c.max(0.0) / len;
+            let q = c.max(0.0) * inv_len;
             let (kn, kq) = (e.k * (1.0 - q), e.k * q);
             let (alpha, beta) = (h2 * kn + h * kd, h2 * kq);
-            // α ≥ 0 (q < 1): (√α·n)(√α·n)ᵀ is symmetric bit for bit
-            let mut a = outer(alpha.sqrt() * n, alpha.sqrt() * n);
+            // α·(n_r·n_c) is the same product for (r, c) and (c, r): symmetric bit for bit
+            let mut a = outer(n, n) * alpha;
             a.x_axis.x += beta;
             a.y_axis.y += beta;
             a.z_axis.z += beta;

@@ -286,7 +286,10 @@ pub(crate) fn project_tet(
     // Near a sliver the cubic's smallest root can still be metres away (a MakeHuman
     // breast tet moved a vertex 0.37 m and the next step blew up); the capped move
     // goes part of the way and later sweeps/steps finish.
-    let reach = (0..4).map(|k| w[k] * g[k].length()).fold(0.0, f64::max);
+    let reach = (0..4)
+        .map(|k| w[k] * w[k] * g[k].length_squared())
+        .fold(0.0, f64::max)
+        .sqrt();
     // reach·|λ| > cap ⇔ (reach·|λ|)³ > cap³: no cube root for the usual small move
     let m = reach * lambda.abs();
     let cap3 = MAX_MOVE_REST_SIZES.powi(3) * rest.abs();

@@ -129,17 +129,20 @@ pub fn edge_kernel(
 #[inline]
 #[must_use]
 pub fn tet_volume(x: &[DVec3; 4]) -> f64 {
-    (x[1] - x[0]).dot((x[2] - x[0]).cross(x[3] - x[0])) / 6.0
+    (x[1] - x[0]).dot((x[2] - x[0]).cross(x[3] - x[0])) * SIXTH
 }
+
+/// `1/6` (rounded), so that the volume kernels multiply instead of divide.
+const SIXTH: f64 = 1.0 / 6.0;
 
 /// Gradient `∂V/∂x_k` of [`tet_volume`] for the four vertices.
 #[inline]
 #[must_use]
 pub fn tet_volume_gradient(x: &[DVec3; 4]) -> [DVec3; 4] {
     let (e1, e2, e3) = (x[1] - x[0], x[2] - x[0], x[3] - x[0]);
-    let g1 = e2.cross(e3) / 6.0;
-    let g2 = e3.cross(e1) / 6.0;
-    let g3 = e1.cross(e2) / 6.0;
+    let g1 = e2.cross(e3) * SIXTH;
+    let g2 = e3.cross(e1) * SIXTH;
+    let g3 = e1.cross(e2) * SIXTH;
     [-(g1 + g2 + g3), g1, g2, g3]
 }
 
@@ -244,7 +247,6 @@ pub fn enclosed_volume_gradient(x: &[DVec3], faces: &[[u32; 3]], grad: &mut [DVe
 /// [`enclosed_volume`] and its gradient (into `grad`, indexed like `x`) in one pass over the
 /// faces: `V = Σ x_a·(x_b × x_c)/6`, the same volume as [`enclosed_volume`] up to rounding.
 pub fn enclosed_volume_with_gradient(x: &[DVec3], faces: &[[u32; 3]], grad: &mut [DVec3]) -> f64 {
-    const SIXTH: f64 = 1.0 / 6.0;
     grad.fill(DVec3::ZERO);
     let mut v = 0.0;
     for f in faces {
