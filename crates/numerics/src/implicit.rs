@@ -252,6 +252,12 @@ impl ImplicitSystem {
         self.preconditioner = preconditioner;
     }
 
+    /// The preconditioner of [`LinearSolver::Cg`].
+    #[must_use]
+    pub fn preconditioner(&self) -> Preconditioner {
+        self.preconditioner
+    }
+
     /// The step size of the current step.
     #[must_use]
     pub fn h(&self) -> f64 {

@@ -310,6 +310,16 @@ pub enum Preconditioner {
     /// iterations than [`Preconditioner::BlockSsor`] (`src/ssor_bisected.rs`). Needs a
     /// symmetric matrix; bit-identical whatever the thread count.
     BlockSsorBisected(f64),
+    /// [`Preconditioner::BlockSsorBisected`] with the sweeps reading `f32` copies of the
+    /// off-diagonal blocks (vectors, diagonal blocks and sums stay `f64`): half the memory
+    /// traffic per iteration, which is what bounds a large system's iterations once its
+    /// blocks outgrow the cache. CG then solves a system within `f32` rounding of `A`, so every
+    /// answer is checked against `A` in `f64` (the residual `b − A·Δv`, in the same norm and
+    /// against the same threshold as the iterations) and refined from that residual until it
+    /// passes (at most four `f32` rounds, then one in `f64`). The returned `Δv` thus passes the
+    /// same test as the `f64` solve's (unless the iteration cap was hit); it is another
+    /// answer within the tolerance, not the same bits. Needs a symmetric matrix.
+    BlockSsorBisectedMixed(f64),
 }
 
 /// `(D + L)·y = r` over the free rows (zero on constrained rows); `L` the strictly lower free
@@ -537,7 +547,9 @@ pub fn solve_pcg_with(
         Preconditioner::BlockSsor(omega) => {
             return solve_pcg_ssor(a, b, constrained, dv, settings, relax(omega), ws, known);
         }
-        Preconditioner::BlockSsorBisected(omega) => {
+        Preconditioner::BlockSsorBisected(omega)
+        | Preconditioner::BlockSsorBisectedMixed(omega) => {
+            let mixed = matches!(preconditioner, Preconditioner::BlockSsorBisectedMixed(_));
             return crate::ssor_bisected::solve(
                 a,
                 b,
@@ -545,6 +557,7 @@ pub fn solve_pcg_with(
                 dv,
                 settings,
                 relax(omega),
+                mixed,
                 &mut ws.bisected,
                 known.then_some(&mut ws.initial_product),
             );
@@ -928,6 +941,14 @@ pub(crate) mod tests {
                 .zip(&x2)
                 .all(|(p, q)| p.to_array() == q.to_array())
         );
+        let (m1, mit1) = run(1, Preconditioner::BlockSsorBisectedMixed(1.0));
+        let (m2, mit2) = run(2, Preconditioner::BlockSsorBisectedMixed(1.0));
+        assert_eq!(mit1, mit2);
+        assert!(
+            m1.iter()
+                .zip(&m2)
+                .all(|(p, q)| p.to_array() == q.to_array())
+        );
         let (_, plain) = run(2, Preconditioner::BlockSsor(1.0));
         assert!(
             it1 <= plain + plain / 2 + 2,
@@ -1011,6 +1032,9 @@ pub(crate) mod tests {
             Preconditioner::BlockSsor(1.4),
             Preconditioner::BlockSsorBisected(1.0),
             Preconditioner::BlockSsorBisected(1.4),
+            // its `f32` operator alone leaves a residual near 1e-7·‖b‖: the `f64` check and
+            // the refinement rounds are what reach 1e-10 here
+            Preconditioner::BlockSsorBisectedMixed(1.4),
         ] {
             // from zero and from a warm start
             for warm in [0.0, 0.1] {

@@ -15,7 +15,7 @@
 
 use crate::solve::{CgSettings, PatternKey, SolveError, SolveInfo, block_inverse};
 use crate::sparse::{BlockMatrix, BlockPattern};
-use glam::{DMat3, DVec3};
+use glam::{DMat3, DVec3, Mat3};
 use std::collections::VecDeque;
 use std::sync::Arc;
 
@@ -160,6 +160,17 @@ impl Bisection {
 #[derive(Clone, Debug, Default)]
 pub(crate) struct BisectedWorkspace {
     bis: Bisection,
+    v: Vectors,
+    /// `D̃⁻¹ = ω·D⁻¹` and `D̃ = D/ω` per permuted row.
+    pinv: Vec<DMat3>,
+    dg: Vec<DMat3>,
+    /// The off-diagonal free blocks in sweep order, rounded to `f32` (mixed precision only).
+    packed: Vec<Mat3>,
+}
+
+/// The vectors one CG round writes.
+#[derive(Clone, Debug, Default)]
+struct Vectors {
     /// `A·dv` in the original row order.
     product: Vec<DVec3>,
     rhs: Vec<DVec3>,
@@ -169,24 +180,57 @@ pub(crate) struct BisectedWorkspace {
     u: Vec<DVec3>,
     x: Vec<DVec3>,
     z: Vec<DVec3>,
-    /// `D̃⁻¹ = ω·D⁻¹` and `D̃ = D/ω` per permuted row.
-    pinv: Vec<DMat3>,
-    dg: Vec<DMat3>,
+}
+
+/// How the sweeps read an off-diagonal block, by its position `q` in the sweep order.
+trait SweepBlocks: Copy + Send + Sync {
+    fn block(&self, q: usize) -> DMat3;
+}
+
+/// The system's own `f64` blocks, through the bisection's slot list.
+#[derive(Clone, Copy)]
+struct Slotted<'a> {
+    blocks: &'a [DMat3],
+    slot: &'a [u32],
+}
+
+impl SweepBlocks for Slotted<'_> {
+    #[inline(always)]
+    fn block(&self, q: usize) -> DMat3 {
+        self.blocks[self.slot[q] as usize]
+    }
+}
+
+/// `f32` copies in sweep order ([`BisectedWorkspace::packed`]), widened to `f64` for each
+/// product: half the memory traffic of [`Slotted`], which bounds the sweeps once the blocks
+/// outgrow the cache.
+#[derive(Clone, Copy)]
+struct Packed<'a>(&'a [Mat3]);
+
+impl SweepBlocks for Packed<'_> {
+    #[inline(always)]
+    fn block(&self, q: usize) -> DMat3 {
+        let m = &self.0[q];
+        DMat3::from_cols(
+            m.x_axis.as_dvec3(),
+            m.y_axis.as_dvec3(),
+            m.z_axis.as_dvec3(),
+        )
+    }
 }
 
 /// The read-only data of one half's sweeps.
 #[derive(Clone, Copy)]
-struct Half<'a> {
+struct Half<'a, B> {
     /// First permuted row of the half.
     off: usize,
     seg: &'a [[u32; 4]],
-    slot: &'a [u32],
     col: &'a [u32],
-    blocks: &'a [DMat3],
+    blocks: B,
     pinv: &'a [DMat3],
 }
 
-impl Half<'_> {
+impl<B: SweepBlocks> Half<'_, B> {
     /// `(D̃ + L')·y = rhs` on this half for two right-hand sides at once (`rhs`, `y` the
     /// half's rows; each block loaded once, the same values as two separate sweeps).
     fn lower2(&self, rhs: [&[DVec3]; 2], y: [&mut [DVec3]; 2]) {
@@ -196,7 +240,7 @@ impl Half<'_> {
             let s = self.seg[self.off + o];
             let (mut a, mut b) = (ra[o], rb[o]);
             for q in s[0] as usize..s[1] as usize {
-                let m = self.blocks[self.slot[q] as usize];
+                let m = self.blocks.block(q);
                 let c = self.col[q] as usize - self.off;
                 a -= m * ya[c];
                 b -= m * yb[c];
@@ -217,7 +261,7 @@ impl Half<'_> {
             let s = self.seg[self.off + o];
             let mut acc = c[o];
             for q in s[1] as usize..s[2] as usize {
-                acc -= self.blocks[self.slot[q] as usize] * t[self.col[q] as usize - self.off];
+                acc -= self.blocks.block(q) * t[self.col[q] as usize - self.off];
             }
             t[o] = self.pinv[self.off + o] * acc;
         }
@@ -237,8 +281,21 @@ fn both<A: Send, B: Send>(
     }
 }
 
+/// The most `f32` rounds of a mixed-precision solve before it finishes with an `f64` round.
+const MIXED_ROUNDS: usize = 4;
+
 /// Block SSOR-PCG with the bisected preconditioner (module docs); the same filtering,
 /// stopping test and result as [`crate::solve::solve_pcg_with`] up to the preconditioner.
+///
+/// With `mixed`, the sweeps (which also apply the operator, by Eisenstat's trick) read `f32`
+/// copies of the off-diagonal blocks, so CG solves a system within `f32` rounding of `A`.
+/// Its answer is then checked against `A` itself: the residual `b − A·dv` is computed in
+/// `f64` and measured in the same norm and against the same threshold as the iterations'.
+/// If it is above the threshold, CG runs again from `dv` on that residual (iterative
+/// refinement); after [`MIXED_ROUNDS`] such rounds a last round reads the `f64` blocks. So a
+/// returned `dv` passes the same test against `A` as the `f64` solve's, unless the iteration
+/// cap was hit.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn solve(
     a: &BlockMatrix,
     b: &[DVec3],
@@ -246,13 +303,27 @@ pub(crate) fn solve(
     dv: &mut [DVec3],
     settings: &CgSettings,
     omega: f64,
+    mixed: bool,
     ws: &mut BisectedWorkspace,
     initial_product: Option<&mut Vec<DVec3>>,
 ) -> Result<SolveInfo, SolveError> {
     // One entry into the rayon pool for the whole solve, so the per-iteration joins are cheap.
-    rayon::scope(|_| solve_in_pool(a, b, constrained, dv, settings, omega, ws, initial_product))
+    rayon::scope(|_| {
+        solve_in_pool(
+            a,
+            b,
+            constrained,
+            dv,
+            settings,
+            omega,
+            mixed,
+            ws,
+            initial_product,
+        )
+    })
 }
 
+#[allow(clippy::too_many_arguments)]
 fn solve_in_pool(
     a: &BlockMatrix,
     b: &[DVec3],
@@ -260,6 +331,7 @@ fn solve_in_pool(
     dv: &mut [DVec3],
     settings: &CgSettings,
     omega: f64,
+    mixed: bool,
     ws: &mut BisectedWorkspace,
     initial_product: Option<&mut Vec<DVec3>>,
 ) -> Result<SolveInfo, SolveError> {
@@ -267,20 +339,12 @@ fn solve_in_pool(
     ws.bis.update(&a.pattern, constrained);
     let nf = ws.bis.row.len();
     let split = ws.bis.split;
+    let v = &mut ws.v;
     // every vector but `x` is written before it is read
-    for v in [
-        &mut ws.rhs,
-        &mut ws.r,
-        &mut ws.c,
-        &mut ws.t,
-        &mut ws.u,
-        &mut ws.z,
-    ] {
+    for v in [&mut v.rhs, &mut v.r, &mut v.c, &mut v.t, &mut v.u, &mut v.z] {
         v.resize(nf, DVec3::ZERO);
     }
-    ws.x.clear();
-    ws.x.resize(nf, DVec3::ZERO);
-    ws.product.resize(p.n(), DVec3::ZERO);
+    v.product.resize(p.n(), DVec3::ZERO);
     let large = nf >= PAR_MIN_ROWS;
     ws.pinv.resize(nf, DMat3::ZERO);
     ws.dg.resize(nf, DMat3::ZERO);
@@ -297,147 +361,264 @@ fn solve_in_pool(
         let (d0, d1) = ws.dg.split_at_mut(split);
         both(large, || diag(0, p0, d0), || diag(split, p1, d1));
     }
-    let w2 = 2.0 - omega;
-    let (bis, dg) = (&ws.bis, &ws.dg);
-    let halves = [0, split].map(|off| Half {
-        off,
-        seg: &bis.seg,
-        slot: &bis.slot,
-        col: &bis.col,
-        blocks: &a.blocks,
-        pinv: &ws.pinv,
-    });
-    let energy = |y: &[DVec3]| -> f64 { (0..nf).map(|q| y[q].dot(dg[q] * y[q])).sum() };
-    // δ0 = (Sb)ᵀ P⁻¹ (Sb) = b̂ᵀ D̃ b̂, b̂ = (D̃ + L')⁻¹ Sb (into `u`, free until the loop), and
-    // r̂ = (D̃ + L')⁻¹ S(b − A·dv), in one pair of sweeps; ĉ = D̃ r̂, x̂ = 0
     match initial_product {
-        Some(q) if q.len() == ws.product.len() => std::mem::swap(q, &mut ws.product),
-        _ => a.mul_vec(dv, &mut ws.product),
+        Some(q) if q.len() == v.product.len() => std::mem::swap(q, &mut v.product),
+        _ => a.mul_vec(dv, &mut v.product),
     }
-    for (q, &i) in bis.row.iter().enumerate() {
-        ws.rhs[q] = b[i as usize];
-        ws.c[q] = b[i as usize] - ws.product[i as usize];
+    let ctx = RoundContext {
+        a,
+        b,
+        constrained,
+        settings,
+        omega,
+        bis: &ws.bis,
+        pinv: &ws.pinv,
+        dg: &ws.dg,
+        large,
+    };
+    let slotted = Slotted {
+        blocks: &a.blocks,
+        slot: &ws.bis.slot,
+    };
+    if !mixed {
+        let round = ctx.round(slotted, v, dv, None, settings.max_iterations)?;
+        return Ok(round.info(round.iterations));
     }
     {
-        let (b0, b1) = ws.rhs.split_at(split);
-        let (c0, c1) = ws.c.split_at(split);
-        let (u0, u1) = ws.u.split_at_mut(split);
-        let (r0, r1) = ws.r.split_at_mut(split);
-        both(
-            large,
-            || halves[0].lower2([b0, c0], [u0, r0]),
-            || halves[1].lower2([b1, c1], [u1, r1]),
-        );
+        let slot = &ws.bis.slot;
+        let cut = ws.bis.seg.get(split).map_or(slot.len(), |s| s[0] as usize);
+        ws.packed.resize(slot.len(), Mat3::ZERO);
+        let (q0, q1) = ws.packed.split_at_mut(cut);
+        let pack = |first: usize, out: &mut [Mat3]| {
+            for (o, m) in out.iter_mut().enumerate() {
+                *m = a.blocks[slot[first + o] as usize].as_mat3();
+            }
+        };
+        both(large, || pack(0, q0), || pack(cut, q1));
     }
-    let delta0 = energy(&ws.u);
-    if !delta0.is_finite() {
-        return Err(SolveError::NonFinite);
-    }
-    if delta0 == 0.0 {
+    let packed = Packed(&ws.packed);
+    let first = ctx.round(packed, v, dv, None, settings.max_iterations)?;
+    if first.delta0 == 0.0 {
         return Ok(SolveInfo::default());
     }
-    for q in 0..nf {
-        ws.c[q] = dg[q] * ws.r[q];
+    let norm = Some((first.delta0, first.stop));
+    let mut iterations = first.iterations;
+    for _ in 0..MIXED_ROUNDS {
+        // the answer's residual against `A` in `f64`; a round that starts below the
+        // threshold runs no iteration and certifies `dv`
+        a.mul_vec(dv, &mut v.product);
+        let left = settings.max_iterations.saturating_sub(iterations);
+        let round = ctx.round(packed, v, dv, norm, left)?;
+        iterations += round.iterations;
+        if round.iterations == 0 {
+            return Ok(round.info(iterations));
+        }
     }
-    let mut delta: f64 = (0..nf).map(|q| ws.r[q].dot(ws.c[q])).sum();
-    let stop = settings.threshold(a, constrained, delta0);
-    let (r, c, t, u, x, z) = (
-        &mut ws.r, &mut ws.c, &mut ws.t, &mut ws.u, &mut ws.x, &mut ws.z,
-    );
-    let mut beta = None;
-    let mut it = 0;
-    while delta > stop && it < settings.max_iterations {
-        // t = (D̃ + U')⁻¹ ĉ (after ĉ ← z + β ĉ)
+    a.mul_vec(dv, &mut v.product);
+    let left = settings.max_iterations.saturating_sub(iterations);
+    let round = ctx.round(slotted, v, dv, norm, left)?;
+    Ok(round.info(iterations + round.iterations))
+}
+
+/// What one CG round ended with.
+struct Round {
+    iterations: usize,
+    /// `δ = r̂ᵀ D̃ r̂` at the end (at the start, if no iteration ran).
+    delta: f64,
+    /// The solve's `δ₀` and stopping threshold.
+    delta0: f64,
+    stop: f64,
+}
+
+impl Round {
+    fn info(&self, iterations: usize) -> SolveInfo {
+        if self.delta0 == 0.0 {
+            return SolveInfo::default();
+        }
+        SolveInfo {
+            iterations,
+            relative_residual: (self.delta / self.delta0).max(0.0).sqrt(),
+        }
+    }
+}
+
+/// What every round of one solve shares.
+struct RoundContext<'a> {
+    a: &'a BlockMatrix,
+    b: &'a [DVec3],
+    constrained: &'a [bool],
+    settings: &'a CgSettings,
+    omega: f64,
+    bis: &'a Bisection,
+    pinv: &'a [DMat3],
+    dg: &'a [DMat3],
+    large: bool,
+}
+
+impl RoundContext<'_> {
+    /// One CG run from `dv`, whose product `A·dv` is in `v.product`, adding its correction to
+    /// `dv`. `norm` is the solve's `(δ₀, threshold)` from its first round (`None`: this is the
+    /// first round, and they are computed from `b`). At most `max_iterations` iterations.
+    fn round<B: SweepBlocks>(
+        &self,
+        blocks: B,
+        v: &mut Vectors,
+        dv: &mut [DVec3],
+        norm: Option<(f64, f64)>,
+        max_iterations: usize,
+    ) -> Result<Round, SolveError> {
+        let (bis, dg, large) = (self.bis, self.dg, self.large);
+        let nf = bis.row.len();
+        let split = bis.split;
+        let w2 = 2.0 - self.omega;
+        let halves = [0, split].map(|off| Half {
+            off,
+            seg: &bis.seg,
+            col: &bis.col,
+            blocks,
+            pinv: self.pinv,
+        });
+        let energy = |y: &[DVec3]| -> f64 { (0..nf).map(|q| y[q].dot(dg[q] * y[q])).sum() };
+        // δ0 = (Sb)ᵀ P⁻¹ (Sb) = b̂ᵀ D̃ b̂, b̂ = (D̃ + L')⁻¹ Sb (into `u`, free until the loop),
+        // and r̂ = (D̃ + L')⁻¹ S(b − A·dv), in one pair of sweeps; ĉ = D̃ r̂, x̂ = 0
+        v.x.clear();
+        v.x.resize(nf, DVec3::ZERO);
+        for (q, &i) in bis.row.iter().enumerate() {
+            v.rhs[q] = self.b[i as usize];
+            v.c[q] = self.b[i as usize] - v.product[i as usize];
+        }
         {
-            let (c0, c1) = c.split_at_mut(split);
-            let (z0, z1) = z.split_at(split);
-            let (t0, t1) = t.split_at_mut(split);
+            let (b0, b1) = v.rhs.split_at(split);
+            let (c0, c1) = v.c.split_at(split);
+            let (u0, u1) = v.u.split_at_mut(split);
+            let (r0, r1) = v.r.split_at_mut(split);
             both(
                 large,
-                || halves[0].upper(c0, z0, beta, t0),
-                || halves[1].upper(c1, z1, beta, t1),
+                || halves[0].lower2([b0, c0], [u0, r0]),
+                || halves[1].lower2([b1, c1], [u1, r1]),
             );
         }
-        // u = (D̃ + L')⁻¹ (ĉ − (2 − ω) D̃ t + C t); q̂ = t + u; ĉᵀq̂
-        let cq = {
-            let (tt, cc) = (&*t, &*c);
-            let (u0, u1) = u.split_at_mut(split);
-            let sweep = |h: usize, us: &mut [DVec3]| -> f64 {
-                let hf = halves[h];
-                let mut cq = 0.0;
-                for o in 0..us.len() {
-                    let q = hf.off + o;
-                    let s = hf.seg[q];
-                    let mut acc = cc[q] - w2 * (dg[q] * tt[q]);
-                    for k in s[2] as usize..s[3] as usize {
-                        acc += hf.blocks[hf.slot[k] as usize] * tt[hf.col[k] as usize];
-                    }
-                    for k in s[0] as usize..s[1] as usize {
-                        acc -= hf.blocks[hf.slot[k] as usize] * us[hf.col[k] as usize - hf.off];
-                    }
-                    us[o] = hf.pinv[q] * acc;
-                    cq += cc[q].dot(tt[q] + us[o]);
+        let (delta0, stop) = match norm {
+            Some(n) => n,
+            None => {
+                let delta0 = energy(&v.u);
+                if !delta0.is_finite() {
+                    return Err(SolveError::NonFinite);
                 }
-                cq
-            };
-            let (a0, a1) = both(large, || sweep(0, u0), || sweep(1, u1));
-            a0 + a1
-        };
-        if cq <= 0.0 || !cq.is_finite() {
-            if !cq.is_finite() {
-                return Err(SolveError::NonFinite);
+                if delta0 == 0.0 {
+                    return Ok(Round {
+                        iterations: 0,
+                        delta: 0.0,
+                        delta0,
+                        stop: 0.0,
+                    });
+                }
+                let stop = self.settings.threshold(self.a, self.constrained, delta0);
+                (delta0, stop)
             }
-            break;
-        }
-        let alpha = delta / cq;
-        let old = delta;
-        delta = {
-            let (tt, uu, cc) = (&*t, &*u, &*c);
-            let (x0, x1) = x.split_at_mut(split);
-            let (r0, r1) = r.split_at_mut(split);
-            let (z0, z1) = z.split_at_mut(split);
-            let update = |off: usize, xs: &mut [DVec3], rs: &mut [DVec3], zs: &mut [DVec3]| {
-                let mut d = 0.0;
-                for o in 0..xs.len() {
-                    let q = off + o;
-                    xs[o] += alpha * cc[q];
-                    rs[o] -= alpha * (tt[q] + uu[q]);
-                    zs[o] = dg[q] * rs[o];
-                    d += rs[o].dot(zs[o]);
-                }
-                d
-            };
-            let (d0, d1) = both(
-                large,
-                || update(0, x0, r0, z0),
-                || update(split, x1, r1, z1),
-            );
-            d0 + d1
         };
-        beta = Some(delta / old);
-        it += 1;
+        for q in 0..nf {
+            v.c[q] = dg[q] * v.r[q];
+        }
+        let mut delta: f64 = (0..nf).map(|q| v.r[q].dot(v.c[q])).sum();
+        let (r, c, t, u, x, z) = (&mut v.r, &mut v.c, &mut v.t, &mut v.u, &mut v.x, &mut v.z);
+        let mut beta = None;
+        let mut it = 0;
+        while delta > stop && it < max_iterations {
+            // t = (D̃ + U')⁻¹ ĉ (after ĉ ← z + β ĉ)
+            {
+                let (c0, c1) = c.split_at_mut(split);
+                let (z0, z1) = z.split_at(split);
+                let (t0, t1) = t.split_at_mut(split);
+                both(
+                    large,
+                    || halves[0].upper(c0, z0, beta, t0),
+                    || halves[1].upper(c1, z1, beta, t1),
+                );
+            }
+            // u = (D̃ + L')⁻¹ (ĉ − (2 − ω) D̃ t + C t); q̂ = t + u; ĉᵀq̂
+            let cq = {
+                let (tt, cc) = (&*t, &*c);
+                let (u0, u1) = u.split_at_mut(split);
+                let sweep = |h: usize, us: &mut [DVec3]| -> f64 {
+                    let hf = halves[h];
+                    let mut cq = 0.0;
+                    for o in 0..us.len() {
+                        let q = hf.off + o;
+                        let s = hf.seg[q];
+                        let mut acc = cc[q] - w2 * (dg[q] * tt[q]);
+                        for k in s[2] as usize..s[3] as usize {
+                            acc += hf.blocks.block(k) * tt[hf.col[k] as usize];
+                        }
+                        for k in s[0] as usize..s[1] as usize {
+                            acc -= hf.blocks.block(k) * us[hf.col[k] as usize - hf.off];
+                        }
+                        us[o] = hf.pinv[q] * acc;
+                        cq += cc[q].dot(tt[q] + us[o]);
+                    }
+                    cq
+                };
+                let (a0, a1) = both(large, || sweep(0, u0), || sweep(1, u1));
+                a0 + a1
+            };
+            if cq <= 0.0 || !cq.is_finite() {
+                if !cq.is_finite() {
+                    return Err(SolveError::NonFinite);
+                }
+                break;
+            }
+            let alpha = delta / cq;
+            let old = delta;
+            delta = {
+                let (tt, uu, cc) = (&*t, &*u, &*c);
+                let (x0, x1) = x.split_at_mut(split);
+                let (r0, r1) = r.split_at_mut(split);
+                let (z0, z1) = z.split_at_mut(split);
+                let update = |off: usize, xs: &mut [DVec3], rs: &mut [DVec3], zs: &mut [DVec3]| {
+                    let mut d = 0.0;
+                    for o in 0..xs.len() {
+                        let q = off + o;
+                        xs[o] += alpha * cc[q];
+                        rs[o] -= alpha * (tt[q] + uu[q]);
+                        zs[o] = dg[q] * rs[o];
+                        d += rs[o].dot(zs[o]);
+                    }
+                    d
+                };
+                let (d0, d1) = both(
+                    large,
+                    || update(0, x0, r0, z0),
+                    || update(split, x1, r1, z1),
+                );
+                d0 + d1
+            };
+            beta = Some(delta / old);
+            it += 1;
+        }
+        if !delta.is_finite() {
+            return Err(SolveError::NonFinite);
+        }
+        if it > 0 {
+            // e = (D̃ + U')⁻¹ x̂
+            let (x0, x1) = x.split_at_mut(split);
+            let (t0, t1) = t.split_at_mut(split);
+            let (z0, z1) = z.split_at(split);
+            both(
+                large,
+                || halves[0].upper(x0, z0, None, t0),
+                || halves[1].upper(x1, z1, None, t1),
+            );
+            for (q, &i) in bis.row.iter().enumerate() {
+                dv[i as usize] += t[q];
+            }
+        }
+        Ok(Round {
+            iterations: it,
+            delta,
+            delta0,
+            stop,
+        })
     }
-    if !delta.is_finite() {
-        return Err(SolveError::NonFinite);
-    }
-    // e = (D̃ + U')⁻¹ x̂
-    {
-        let (x0, x1) = x.split_at_mut(split);
-        let (t0, t1) = t.split_at_mut(split);
-        let (z0, z1) = z.split_at(split);
-        both(
-            large,
-            || halves[0].upper(x0, z0, None, t0),
-            || halves[1].upper(x1, z1, None, t1),
-        );
-    }
-    for (q, &i) in bis.row.iter().enumerate() {
-        dv[i as usize] += t[q];
-    }
-    Ok(SolveInfo {
-        iterations: it,
-        relative_residual: (delta / delta0).max(0.0).sqrt(),
-    })
 }
 
 #[cfg(test)]
