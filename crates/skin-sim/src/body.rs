@@ -120,6 +120,27 @@ const NONE: u32 = u32::MAX;
 /// (over 1.0, 1.2, 1.6) on the bench's arm and torso (docs/benchmarks.md, "Skin step").
 pub const SSOR_OMEGA: f64 = 1.4;
 
+/// Free off-diagonal blocks of the skin's system above which its default preconditioner is
+/// [`Preconditioner::BlockSsorBisectedMixed`] (sweeps over `f32` copies, every answer checked
+/// in `f64`) instead of [`Preconditioner::BlockSsorBisected`]. Each CG iteration streams the
+/// blocks once (72 B each in `f64`, plus the slot indices, the diagonal inverses and seven
+/// vectors). On the bench machine (2 cores, 8 MiB shared last-level cache) the torso
+/// (65,100 blocks, 4.7 MB of them) gains about a third of its solve from halving them, and
+/// the arm (24,576 blocks, 1.8 MB, in cache) loses about 0.3 ms to the copy and the `f64`
+/// check; the threshold lies between the two (docs/benchmarks.md, session 10).
+pub const MIXED_SWEEP_MIN_BLOCKS: usize = 40_000;
+
+/// The skin body's default preconditioner for a system with `free_blocks` free
+/// off-diagonal blocks (see [`MIXED_SWEEP_MIN_BLOCKS`]).
+#[must_use]
+pub fn default_preconditioner(free_blocks: usize) -> Preconditioner {
+    if free_blocks > MIXED_SWEEP_MIN_BLOCKS {
+        Preconditioner::BlockSsorBisectedMixed(SSOR_OMEGA)
+    } else {
+        Preconditioner::BlockSsorBisected(SSOR_OMEGA)
+    }
+}
+
 /// The default stopping rule of the skin's PCG: a relative tolerance of 1e-4 on the
 /// preconditioned residual, or an RMS velocity error of at most 3 µm/s (the absolute floor of
 /// [`CgSettings::absolute_tolerance`]), at most 300 iterations. Near equilibrium the
@@ -246,6 +267,18 @@ impl SkinBody {
             })
             .collect();
         let assembly = Assembly::new(&pattern, &local, &constrained, edges, tets);
+        let free_blocks: usize = (0..pattern.n())
+            .filter(|&i| !constrained[i])
+            .map(|i| {
+                let (a, b) = pattern.row_range(i);
+                (a..b)
+                    .filter(|&k| {
+                        let j = pattern.col(k) as usize;
+                        j != i && !constrained[j]
+                    })
+                    .count()
+            })
+            .sum();
         // boundary faces of the active tet mesh, outward
         let mut faces: Vec<([u32; 3], [u32; 3])> = Vec::with_capacity(mesh.tets.len() * 4);
         for t in &mesh.tets {
@@ -317,7 +350,7 @@ impl SkinBody {
             solver: LinearSolver::Cg(DEFAULT_CG),
             system: {
                 let mut s = ImplicitSystem::new(pattern);
-                s.set_preconditioner(Preconditioner::BlockSsorBisected(SSOR_OMEGA));
+                s.set_preconditioner(default_preconditioner(free_blocks));
                 s
             },
             dofs,
@@ -353,12 +386,19 @@ impl SkinBody {
         self.solver = solver;
     }
 
-    /// Chooses the preconditioner of the PCG solver (default block SSOR on the two halves of
-    /// a bisection, swept on two threads, `ω` = [`SSOR_OMEGA`]: about a quarter of block
+    /// Chooses the preconditioner of the PCG solver (default [`default_preconditioner`]:
+    /// block SSOR on the two halves of a bisection, swept on two threads, `ω` =
+    /// [`SSOR_OMEGA`], over `f32` copies of the blocks for a large body: about a quarter of block
     /// Jacobi's iterations on the tissue systems; the serial `BlockSsor` takes fewer
     /// iterations but is slower on two cores: docs/benchmarks.md).
     pub fn set_preconditioner(&mut self, preconditioner: Preconditioner) {
         self.system.set_preconditioner(preconditioner);
+    }
+
+    /// The preconditioner of the PCG solver.
+    #[must_use]
+    pub fn preconditioner(&self) -> Preconditioner {
+        self.system.preconditioner()
     }
 
     /// The material.
@@ -698,6 +738,56 @@ mod tests {
         let body = SkinBody::new(mesh, TissueMaterial::default()).expect("body");
         let ids = body.skin_vertex_ids();
         (body, ids)
+    }
+
+    /// A tube large enough for [`MIXED_SWEEP_MIN_BLOCKS`] solves with the mixed-precision
+    /// preconditioner by default (the small one does not), and squeezed, its steps track the
+    /// `f64` sweeps': each solve checked in `f64` and certified on its first round, so the
+    /// iteration counts stay the `f64` solve's (a wrong `f32` copy would fail the check and
+    /// iterate on), and the positions differ by a small fraction of the motion.
+    #[test]
+    fn a_large_body_solves_in_mixed_precision_like_f64() {
+        let (small, _) = tube_body(16, 8);
+        assert_eq!(
+            small.preconditioner(),
+            Preconditioner::BlockSsorBisected(SSOR_OMEGA)
+        );
+        let targets = TubeParams::default()
+            .with_tet_target(30_000)
+            .targets()
+            .expect("tube");
+        let mesh = TetLayerBuilder::new(targets).build().expect("mesh");
+        let mut mixed = SkinBody::new(mesh.clone(), TissueMaterial::default()).expect("body");
+        assert_eq!(
+            mixed.preconditioner(),
+            Preconditioner::BlockSsorBisectedMixed(SSOR_OMEGA)
+        );
+        let mut plain = SkinBody::new(mesh, TissueMaterial::default()).expect("body");
+        plain.set_preconditioner(Preconditioner::BlockSsorBisected(SSOR_OMEGA));
+        let ids = mixed.skin_vertex_ids();
+        squeeze(&mut mixed, &ids);
+        squeeze(&mut plain, &ids);
+        let x0 = mixed.x.clone();
+        let (mut it_mixed, mut it_plain) = (0, 0);
+        for _ in 0..20 {
+            it_mixed += mixed.step(1.0 / 60.0).expect("step").solver_iterations;
+            it_plain += plain.step(1.0 / 60.0).expect("step").solver_iterations;
+        }
+        let motion = (0..x0.len())
+            .map(|i| plain.x[i].distance(x0[i]))
+            .fold(0.0, f64::max);
+        let apart = (0..x0.len())
+            .map(|i| plain.x[i].distance(mixed.x[i]))
+            .fold(0.0, f64::max);
+        assert!(motion > 1e-4, "the squeeze moves the skin: {motion} m");
+        assert!(
+            apart < 1e-4 * motion,
+            "{apart} m apart after {motion} m of motion"
+        );
+        assert!(
+            it_mixed <= it_plain + it_plain / 10,
+            "mixed {it_mixed} vs f64 {it_plain} iterations"
+        );
     }
 
     /// Pushes the skin vertices `ids` within 3 cm of height 0.15 m towards the axis (0.5 N).
