@@ -1,11 +1,13 @@
 //! Times the phases of `SkinBody::step` on the skin bench's squeezed arm or torso
 //! (`benches/skin_step.rs`), for profiling and for before/after comparisons on a noisy
 //! machine (minima and medians over many steps): `cargo run --release -p skin-sim --example
-//! step_phases -- [arm|torso] [STEPS]` (defaults: arm, 300 steps).
+//! step_phases -- [arm|torso] [STEPS] [f64]` (defaults: arm, 300 steps; `f64`: the `f64`
+//! sweeps even where the body's default preconditioner is the mixed-precision one).
 
 #[path = "../../../benches/common/skin_arm.rs"]
 mod skin_arm;
 use skin_arm::{body, cases, squeeze};
+use snug_numerics::solve::Preconditioner;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -13,6 +15,9 @@ fn main() {
     let steps: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(300);
     let (name, params, y) = cases()[which].clone();
     let mut b = body(params);
+    if args.get(3).map(String::as_str) == Some("f64") {
+        b.set_preconditioner(Preconditioner::BlockSsorBisected(skin_sim::SSOR_OMEGA));
+    }
     let ids = b.skin_vertex_ids();
     let mut phases: [Vec<f64>; 6] = Default::default();
     let mut its = 0;
@@ -39,8 +44,9 @@ fn main() {
         remaining += s.projection.remaining;
     }
     println!(
-        "{name}, {} tets, {steps} steps, mean {:.1} CG iterations; ms per step, min / median:",
+        "{name}, {} tets, {:?}, {steps} steps, mean {:.1} CG iterations; ms per step, min / median:",
         b.mesh.tets.len(),
+        b.preconditioner(),
         its as f64 / steps as f64
     );
     let labels = [
