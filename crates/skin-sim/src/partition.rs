@@ -197,7 +197,6 @@ pub struct SplitWorkspace {
     moved: Vec<u32>,
     checked: Vec<u32>,
     outside: Vec<bool>,
-    volume: Vec<f64>,
     rest: Vec<f64>,
     /// For the serial sweep (see [`project_volumes_split`]).
     serial: ProjectionWorkspace,
@@ -225,7 +224,6 @@ impl SplitWorkspace {
 struct Part<'a> {
     tets: &'a [[u32; 4]],
     rest: &'a [f64],
-    entry: &'a [f64],
     inv: &'a [f64],
     x: &'a mut [DVec3],
     dx: &'a mut [DVec3],
@@ -265,11 +263,7 @@ impl Part<'_> {
             }
             let tet = self.tets[t];
             self.checked[t] = ph.stamp;
-            let v = if ph.first && tet.iter().all(|&i| self.moved[i as usize] == 0) {
-                self.entry[t]
-            } else {
-                tet_volume(&tet.map(|i| self.x[i as usize]))
-            };
+            let v = tet_volume(&tet.map(|i| self.x[i as usize]));
             let Some(target) = violated_bound(v, self.rest[t], ph.c, ph.e) else {
                 self.outside[t] = false;
                 continue;
@@ -366,34 +360,9 @@ pub fn project_volumes_split(
     ws.checked.resize(nt, 0);
     ws.outside.clear();
     ws.outside.resize(nt, false);
-    ws.volume.resize(nt, 0.0);
     let large = nt >= PAR_MIN;
     let [e0, e1] = part.ends;
     let b = part.boundary;
-    // entry volumes (part 1's tets index half 1's slice)
-    {
-        let (x0, x1) = ws.x.split_at(b);
-        let (xs, tets) = (&ws.x, &part.tets);
-        let vol = |(t, v): (usize, &mut f64)| {
-            let pos = if (e0..e1).contains(&t) {
-                x1
-            } else if t < e0 {
-                x0
-            } else {
-                xs
-            };
-            *v = tet_volume(&tets[t].map(|i| pos[i as usize]));
-        };
-        if large {
-            ws.volume
-                .par_iter_mut()
-                .enumerate()
-                .with_min_len(PAR_MIN / 4)
-                .for_each(vol);
-        } else {
-            ws.volume.iter_mut().enumerate().for_each(vol);
-        }
-    }
     let mut halves_stats = [ProjectionStats::default(); 2];
     let mut last_violation = 0u64;
     for sweep in 0..max_sweeps.max(1) {
@@ -418,7 +387,6 @@ pub fn project_volumes_split(
             let mut p0 = Part {
                 tets: &part.tets[..e0],
                 rest: &ws.rest[..e0],
-                entry: &ws.volume[..e0],
                 inv: i0,
                 x: x0,
                 dx: d0,
@@ -429,7 +397,6 @@ pub fn project_volumes_split(
             let mut p1 = Part {
                 tets: &part.tets[e0..e1],
                 rest: &ws.rest[e0..e1],
-                entry: &ws.volume[e0..e1],
                 inv: i1,
                 x: x1,
                 dx: d1,
@@ -446,7 +413,6 @@ pub fn project_volumes_split(
             let mut pi = Part {
                 tets: &part.tets[e1..],
                 rest: &ws.rest[e1..],
-                entry: &ws.volume[e1..],
                 inv: &ws.inv,
                 x: &mut ws.x,
                 dx: &mut ws.dx,
@@ -498,15 +464,31 @@ pub fn project_volumes_split(
                 .iter()
                 .all(|&i| ws.moved[i as usize + base] < ws.checked[t])
     };
-    for t in 0..nt {
-        let (lo, hi) = ((1.0 - c) * ws.rest[t], (1.0 + e) * ws.rest[t]);
-        if lo > 0.0 && hi > 0.0 && untouched(t) {
-            continue;
+    // (remaining, inverted) over the tets `range`
+    let count = |range: std::ops::Range<usize>| {
+        let (mut remaining, mut inverted) = (0usize, 0usize);
+        for t in range {
+            let (lo, hi) = ((1.0 - c) * ws.rest[t], (1.0 + e) * ws.rest[t]);
+            if lo > 0.0 && hi > 0.0 && untouched(t) {
+                continue;
+            }
+            let v = tet_volume(&positions(t));
+            remaining += usize::from(v < lo * (1.0 - 1e-9) || v > hi * (1.0 + 1e-9));
+            inverted += usize::from(v <= 0.0);
         }
-        let v = tet_volume(&positions(t));
-        stats.remaining += usize::from(v < lo * (1.0 - 1e-9) || v > hi * (1.0 + 1e-9));
-        stats.inverted_after += usize::from(v <= 0.0);
-    }
+        (remaining, inverted)
+    };
+    let (remaining, inverted) = if large {
+        let chunks = nt.div_ceil(PAR_MIN / 4);
+        (0..chunks)
+            .into_par_iter()
+            .map(|k| count(k * nt / chunks..(k + 1) * nt / chunks))
+            .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+    } else {
+        count(0..nt)
+    };
+    stats.remaining = remaining;
+    stats.inverted_after = inverted;
     for (k, &v) in part.perm.iter().enumerate() {
         x[v as usize] = ws.x[k];
     }
