@@ -19,12 +19,14 @@ fn main() {
         b.set_preconditioner(Preconditioner::BlockSsorBisected(skin_sim::SSOR_OMEGA));
     }
     let ids = b.skin_vertex_ids();
-    let mut phases: [Vec<f64>; 6] = Default::default();
+    let mut phases: [Vec<f64>; 7] = Default::default();
     let mut its = 0;
     let (mut violating, mut sweeps, mut remaining) = (0, 0, 0);
     for _ in 0..steps.max(1) {
         squeeze(&mut b, &ids, y);
+        let start = std::time::Instant::now();
         let s = b.step(1.0 / 60.0).expect("step");
+        let wall = start.elapsed().as_secs_f64();
         let fi = s.forces_integrator_seconds;
         let rest = fi - s.global_volume_seconds - s.assembly_seconds - s.solve_seconds;
         let t = [
@@ -34,6 +36,7 @@ fn main() {
             rest,
             s.geometric_constraint_seconds,
             fi + s.geometric_constraint_seconds,
+            wall,
         ];
         for (p, t) in phases.iter_mut().zip(t) {
             p.push(t * 1e3);
@@ -56,6 +59,7 @@ fn main() {
         "integration",
         "geometric constraint",
         "step",
+        "step() wall",
     ];
     for (label, mut p) in labels.into_iter().zip(phases) {
         p.sort_by(f64::total_cmp);
