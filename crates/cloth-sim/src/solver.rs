@@ -369,6 +369,7 @@ impl ClothCholesky {
             } else {
                 0.0
             },
+            refinements: 0,
         }))
     }
 

@@ -53,6 +53,10 @@ pub struct SolveInfo {
     pub iterations: usize,
     /// Final relative residual `‖r‖_P / ‖b‖_P` (PCG) or 0 (Cholesky).
     pub relative_residual: f64,
+    /// Refinement rounds of [`Preconditioner::BlockSsorBisectedMixed`]: rounds after the first
+    /// that the `f64` check of the answer asked for (0 when the first answer passed; 0 for
+    /// every other solver).
+    pub refinements: usize,
 }
 
 /// Settings of the preconditioned conjugate gradient.
@@ -311,14 +315,16 @@ pub enum Preconditioner {
     /// symmetric matrix; bit-identical whatever the thread count.
     BlockSsorBisected(f64),
     /// [`Preconditioner::BlockSsorBisected`] with the sweeps reading `f32` copies of the
-    /// off-diagonal blocks (vectors, diagonal blocks and sums stay `f64`): half the memory
-    /// traffic per iteration, which is what bounds a large system's iterations once its
-    /// blocks outgrow the cache. CG then solves a system within `f32` rounding of `A`, so every
-    /// answer is checked against `A` in `f64` (the residual `b − A·Δv`, in the same norm and
-    /// against the same threshold as the iterations) and refined from that residual until it
-    /// passes (at most four `f32` rounds, then one in `f64`). The returned `Δv` thus passes the
-    /// same test as the `f64` solve's (unless the iteration cap was hit); it is another
-    /// answer within the tolerance, not the same bits. Needs a symmetric matrix.
+    /// off-diagonal blocks (vectors, diagonal blocks and sums stay `f64`): half the bytes per
+    /// iteration. CG then solves a system within `f32` rounding of `A`, so every answer is
+    /// checked against `A` in `f64` (the residual `b − A·Δv`, against the same threshold as
+    /// the iterations, in their norm) and refined from that residual until it passes (at most
+    /// four `f32` rounds in all, then one in `f64`; [`SolveInfo::refinements`]). The returned
+    /// `Δv` thus passes the same test as the `f64` solve's (unless the iteration cap was hit);
+    /// it is another answer within the tolerance, not the same bits. The copy and the check
+    /// cost about two iterations: on the 2-core bench machine this pays only while memory
+    /// bandwidth is contended (docs/benchmarks.md, session 10), so no engine uses it by
+    /// default. Needs a symmetric matrix.
     BlockSsorBisectedMixed(f64),
 }
 
@@ -486,6 +492,7 @@ fn solve_pcg_ssor(
     Ok(SolveInfo {
         iterations: it,
         relative_residual: (delta / delta0).max(0.0).sqrt(),
+        refinements: 0,
     })
 }
 
@@ -693,6 +700,7 @@ pub fn solve_pcg_with(
     Ok(SolveInfo {
         iterations: it,
         relative_residual: (delta / delta0).max(0.0).sqrt(),
+        refinements: 0,
     })
 }
 
@@ -953,6 +961,45 @@ pub(crate) mod tests {
         assert!(
             it1 <= plain + plain / 2 + 2,
             "bisected {it1} vs plain {plain}"
+        );
+    }
+
+    /// The mixed-precision sweeps' `f64` check: at a loose tolerance the first answer passes
+    /// it (no refinement, and the `f64` sweeps' iteration count), at a tolerance below the
+    /// `f32` operator's rounding it asks for refinement rounds, which bring the true residual
+    /// down to the `f64` solve's.
+    #[test]
+    fn mixed_sweeps_refine_only_when_the_f64_check_fails() {
+        let n = 3000;
+        let a = spd_with(n, 40);
+        let b: Vec<DVec3> = (0..n)
+            .map(|i| DVec3::new((i % 13) as f64, 1.0, -0.5))
+            .collect();
+        let c: Vec<bool> = (0..n).map(|i| i % 11 == 0).collect();
+        let bn = b.iter().map(|v| v.length_squared()).sum::<f64>().sqrt();
+        let run = |tolerance: f64, pre: Preconditioner| {
+            let settings = CgSettings {
+                tolerance,
+                max_iterations: 1000,
+                absolute_tolerance: 0.0,
+            };
+            let mut x = vec![DVec3::ZERO; n];
+            let mut ws = CgWorkspace::default();
+            let info = solve_pcg_with(&a, &b, &c, &mut x, &settings, pre, &mut ws).expect("pcg");
+            (info, residual(&a, &b, &x, &c) / bn)
+        };
+        let (loose, _) = run(1e-4, Preconditioner::BlockSsorBisectedMixed(1.4));
+        let (loose64, _) = run(1e-4, Preconditioner::BlockSsorBisected(1.4));
+        assert_eq!(loose.refinements, 0, "{loose:?}");
+        assert_eq!(loose.iterations, loose64.iterations);
+        assert_eq!(loose64.refinements, 0);
+        let (tight, res) = run(1e-12, Preconditioner::BlockSsorBisectedMixed(1.4));
+        let (_, res64) = run(1e-12, Preconditioner::BlockSsorBisected(1.4));
+        assert!(tight.refinements >= 1, "{tight:?}");
+        assert!(tight.relative_residual <= 1e-12, "{tight:?}");
+        assert!(
+            res <= 10.0 * res64 + 1e-13,
+            "mixed {res:e} vs f64 {res64:e}"
         );
     }
 

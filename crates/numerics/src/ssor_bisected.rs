@@ -281,7 +281,8 @@ fn both<A: Send, B: Send>(
     }
 }
 
-/// The most `f32` rounds of a mixed-precision solve before it finishes with an `f64` round.
+/// The most `f32` rounds (the first and its refinements) of a mixed-precision solve before it
+/// finishes with an `f64` round.
 const MIXED_ROUNDS: usize = 4;
 
 /// Block SSOR-PCG with the bisected preconditioner (module docs); the same filtering,
@@ -290,11 +291,12 @@ const MIXED_ROUNDS: usize = 4;
 /// With `mixed`, the sweeps (which also apply the operator, by Eisenstat's trick) read `f32`
 /// copies of the off-diagonal blocks, so CG solves a system within `f32` rounding of `A`.
 /// Its answer is then checked against `A` itself: the residual `b − A·dv` is computed in
-/// `f64` and measured in the same norm and against the same threshold as the iterations'.
-/// If it is above the threshold, CG runs again from `dv` on that residual (iterative
-/// refinement); after [`MIXED_ROUNDS`] such rounds a last round reads the `f64` blocks. So a
-/// returned `dv` passes the same test against `A` as the `f64` solve's, unless the iteration
-/// cap was hit.
+/// `f64` and measured against the same threshold as the iterations', in their norm (the
+/// preconditioner's, within `f32` rounding of the `f64` solve's). If it is above the
+/// threshold, CG runs again from `dv` on that residual (iterative refinement); after
+/// [`MIXED_ROUNDS`] `f32` rounds in all, or if CG breaks down on the `f32` operator, a last
+/// round reads the `f64` blocks. So a returned `dv` passes the same test against `A` as the
+/// `f64` solve's, unless the iteration cap was hit.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn solve(
     a: &BlockMatrix,
@@ -382,7 +384,7 @@ fn solve_in_pool(
     };
     if !mixed {
         let round = ctx.round(slotted, v, dv, None, settings.max_iterations)?;
-        return Ok(round.info(round.iterations));
+        return Ok(round.info(round.iterations, 0));
     }
     {
         let slot = &ws.bis.slot;
@@ -403,21 +405,28 @@ fn solve_in_pool(
     }
     let norm = Some((first.delta0, first.stop));
     let mut iterations = first.iterations;
-    for _ in 0..MIXED_ROUNDS {
-        // the answer's residual against `A` in `f64`; a round that starts below the
-        // threshold runs no iteration and certifies `dv`
+    let mut refinements = 0;
+    for _ in 1..MIXED_ROUNDS {
+        // the answer's residual against `A` in `f64`: a round from it that starts below the
+        // threshold runs no iteration and certifies `dv`; otherwise it refines `dv`
         a.mul_vec(dv, &mut v.product);
         let left = settings.max_iterations.saturating_sub(iterations);
         let round = ctx.round(packed, v, dv, norm, left)?;
-        iterations += round.iterations;
         if round.iterations == 0 {
-            return Ok(round.info(iterations));
+            if round.delta <= first.stop || left == 0 {
+                return Ok(round.info(iterations, refinements));
+            }
+            break; // CG broke down on the f32 operator: finish in f64
         }
+        iterations += round.iterations;
+        refinements += 1;
     }
+    // the last word in f64: from the true residual, f64 sweeps
     a.mul_vec(dv, &mut v.product);
     let left = settings.max_iterations.saturating_sub(iterations);
     let round = ctx.round(slotted, v, dv, norm, left)?;
-    Ok(round.info(iterations + round.iterations))
+    let refinements = refinements + usize::from(round.iterations > 0);
+    Ok(round.info(iterations + round.iterations, refinements))
 }
 
 /// What one CG round ended with.
@@ -431,13 +440,14 @@ struct Round {
 }
 
 impl Round {
-    fn info(&self, iterations: usize) -> SolveInfo {
+    fn info(&self, iterations: usize, refinements: usize) -> SolveInfo {
         if self.delta0 == 0.0 {
             return SolveInfo::default();
         }
         SolveInfo {
             iterations,
             relative_residual: (self.delta / self.delta0).max(0.0).sqrt(),
+            refinements,
         }
     }
 }

@@ -1,8 +1,8 @@
 //! Times the phases of `SkinBody::step` on the skin bench's squeezed arm or torso
 //! (`benches/skin_step.rs`), for profiling and for before/after comparisons on a noisy
 //! machine (minima and medians over many steps): `cargo run --release -p skin-sim --example
-//! step_phases -- [arm|torso] [STEPS] [f64]` (defaults: arm, 300 steps; `f64`: the `f64`
-//! sweeps even where the body's default preconditioner is the mixed-precision one).
+//! step_phases -- [arm|torso] [STEPS] [mixed]` (defaults: arm, 300 steps; `mixed`: the
+//! opt-in mixed-precision sweeps, `Preconditioner::BlockSsorBisectedMixed`).
 
 #[path = "../../../benches/common/skin_arm.rs"]
 mod skin_arm;
@@ -15,8 +15,8 @@ fn main() {
     let steps: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(300);
     let (name, params, y) = cases()[which].clone();
     let mut b = body(params);
-    if args.get(3).map(String::as_str) == Some("f64") {
-        b.set_preconditioner(Preconditioner::BlockSsorBisected(skin_sim::SSOR_OMEGA));
+    if args.get(3).map(String::as_str) == Some("mixed") {
+        b.set_preconditioner(Preconditioner::BlockSsorBisectedMixed(skin_sim::SSOR_OMEGA));
     }
     let ids = b.skin_vertex_ids();
     let mut phases: [Vec<f64>; 7] = Default::default();

@@ -120,27 +120,6 @@ const NONE: u32 = u32::MAX;
 /// (over 1.0, 1.2, 1.6) on the bench's arm and torso (docs/benchmarks.md, "Skin step").
 pub const SSOR_OMEGA: f64 = 1.4;
 
-/// Free off-diagonal blocks of the skin's system above which its default preconditioner is
-/// [`Preconditioner::BlockSsorBisectedMixed`] (sweeps over `f32` copies, every answer checked
-/// in `f64`) instead of [`Preconditioner::BlockSsorBisected`]. Each CG iteration streams the
-/// blocks once (72 B each in `f64`, plus the slot indices, the diagonal inverses and seven
-/// vectors). On the bench machine (2 cores, 8 MiB shared last-level cache) the torso
-/// (65,100 blocks, 4.7 MB of them) gains about a third of its solve from halving them, and
-/// the arm (24,576 blocks, 1.8 MB, in cache) loses about 0.3 ms to the copy and the `f64`
-/// check; the threshold lies between the two (docs/benchmarks.md, session 10).
-pub const MIXED_SWEEP_MIN_BLOCKS: usize = 40_000;
-
-/// The skin body's default preconditioner for a system with `free_blocks` free
-/// off-diagonal blocks (see [`MIXED_SWEEP_MIN_BLOCKS`]).
-#[must_use]
-pub fn default_preconditioner(free_blocks: usize) -> Preconditioner {
-    if free_blocks > MIXED_SWEEP_MIN_BLOCKS {
-        Preconditioner::BlockSsorBisectedMixed(SSOR_OMEGA)
-    } else {
-        Preconditioner::BlockSsorBisected(SSOR_OMEGA)
-    }
-}
-
 /// The default stopping rule of the skin's PCG: a relative tolerance of 1e-4 on the
 /// preconditioned residual, or an RMS velocity error of at most 3 µm/s (the absolute floor of
 /// [`CgSettings::absolute_tolerance`]), at most 300 iterations. Near equilibrium the
@@ -267,18 +246,6 @@ impl SkinBody {
             })
             .collect();
         let assembly = Assembly::new(&pattern, &local, &constrained, edges, tets);
-        let free_blocks: usize = (0..pattern.n())
-            .filter(|&i| !constrained[i])
-            .map(|i| {
-                let (a, b) = pattern.row_range(i);
-                (a..b)
-                    .filter(|&k| {
-                        let j = pattern.col(k) as usize;
-                        j != i && !constrained[j]
-                    })
-                    .count()
-            })
-            .sum();
         // boundary faces of the active tet mesh, outward
         let mut faces: Vec<([u32; 3], [u32; 3])> = Vec::with_capacity(mesh.tets.len() * 4);
         for t in &mesh.tets {
@@ -350,7 +317,7 @@ impl SkinBody {
             solver: LinearSolver::Cg(DEFAULT_CG),
             system: {
                 let mut s = ImplicitSystem::new(pattern);
-                s.set_preconditioner(default_preconditioner(free_blocks));
+                s.set_preconditioner(Preconditioner::BlockSsorBisected(SSOR_OMEGA));
                 s
             },
             dofs,
@@ -386,9 +353,8 @@ impl SkinBody {
         self.solver = solver;
     }
 
-    /// Chooses the preconditioner of the PCG solver (default [`default_preconditioner`]:
-    /// block SSOR on the two halves of a bisection, swept on two threads, `ω` =
-    /// [`SSOR_OMEGA`], over `f32` copies of the blocks for a large body: about a quarter of block
+    /// Chooses the preconditioner of the PCG solver (default block SSOR on the two halves of
+    /// a bisection, swept on two threads, `ω` = [`SSOR_OMEGA`]: about a quarter of block
     /// Jacobi's iterations on the tissue systems; the serial `BlockSsor` takes fewer
     /// iterations but is slower on two cores: docs/benchmarks.md).
     pub fn set_preconditioner(&mut self, preconditioner: Preconditioner) {
@@ -740,30 +706,25 @@ mod tests {
         (body, ids)
     }
 
-    /// A tube large enough for [`MIXED_SWEEP_MIN_BLOCKS`] solves with the mixed-precision
-    /// preconditioner by default (the small one does not), and squeezed, its steps track the
-    /// `f64` sweeps': each solve checked in `f64` and certified on its first round, so the
-    /// iteration counts stay the `f64` solve's (a wrong `f32` copy would fail the check and
-    /// iterate on), and the positions differ by a small fraction of the motion.
+    /// The opt-in mixed-precision sweeps (`f32` blocks, every answer checked in `f64`) on a
+    /// 30,000-tet tube, squeezed: over 20 steps they keep the `f64` sweeps' iteration counts
+    /// (a wrong `f32` copy fails the check and iterates on) and positions within a small
+    /// fraction of the motion, and they are a different solve (the positions are not the
+    /// `f64` sweeps' bits).
     #[test]
-    fn a_large_body_solves_in_mixed_precision_like_f64() {
-        let (small, _) = tube_body(16, 8);
-        assert_eq!(
-            small.preconditioner(),
-            Preconditioner::BlockSsorBisected(SSOR_OMEGA)
-        );
+    fn mixed_precision_sweeps_track_the_f64_solve() {
         let targets = TubeParams::default()
             .with_tet_target(30_000)
             .targets()
             .expect("tube");
         let mesh = TetLayerBuilder::new(targets).build().expect("mesh");
         let mut mixed = SkinBody::new(mesh.clone(), TissueMaterial::default()).expect("body");
-        assert_eq!(
-            mixed.preconditioner(),
-            Preconditioner::BlockSsorBisectedMixed(SSOR_OMEGA)
-        );
         let mut plain = SkinBody::new(mesh, TissueMaterial::default()).expect("body");
-        plain.set_preconditioner(Preconditioner::BlockSsorBisected(SSOR_OMEGA));
+        assert_eq!(
+            plain.preconditioner(),
+            Preconditioner::BlockSsorBisected(SSOR_OMEGA)
+        );
+        mixed.set_preconditioner(Preconditioner::BlockSsorBisectedMixed(SSOR_OMEGA));
         let ids = mixed.skin_vertex_ids();
         squeeze(&mut mixed, &ids);
         squeeze(&mut plain, &ids);

@@ -32,9 +32,7 @@ pub mod material;
 pub mod partition;
 pub mod refine;
 
-pub use body::{
-    DEFAULT_CG, MIXED_SWEEP_MIN_BLOCKS, SSOR_OMEGA, SkinBody, SkinStepStats, default_preconditioner,
-};
+pub use body::{DEFAULT_CG, SSOR_OMEGA, SkinBody, SkinStepStats};
 pub use error::SkinError;
 pub use layers::{LayerProportions, Region, TetLayerBuilder, TissueMesh};
 pub use material::{LayerMaterial, TissueMaterial, VolumeRange};
