@@ -912,17 +912,23 @@ pub(crate) mod tests {
         spd_with(n, 1)
     }
 
+    /// A 3,000-row SPD strip (large enough for the bisected halves to run in parallel), its
+    /// right-hand side and every 11th row constrained.
+    fn strip_system() -> (usize, BlockMatrix, Vec<DVec3>, Vec<bool>) {
+        let n = 3000;
+        let b = (0..n)
+            .map(|i| DVec3::new((i % 13) as f64, 1.0, -0.5))
+            .collect();
+        let c = (0..n).map(|i| i % 11 == 0).collect();
+        (n, spd_with(n, 40), b, c)
+    }
+
     /// The bisected SSOR gives bit-identical results on one and two rayon threads (the
     /// system is large enough for its halves to run in parallel), a few more iterations than
     /// plain SSOR at most.
     #[test]
     fn bisected_ssor_is_thread_count_independent() {
-        let n = 3000;
-        let a = spd_with(n, 40);
-        let b: Vec<DVec3> = (0..n)
-            .map(|i| DVec3::new((i % 13) as f64, 1.0, -0.5))
-            .collect();
-        let c: Vec<bool> = (0..n).map(|i| i % 11 == 0).collect();
+        let (n, a, b, c) = strip_system();
         let settings = CgSettings {
             tolerance: 1e-8,
             max_iterations: 1000,
@@ -970,12 +976,7 @@ pub(crate) mod tests {
     /// down to the `f64` solve's.
     #[test]
     fn mixed_sweeps_refine_only_when_the_f64_check_fails() {
-        let n = 3000;
-        let a = spd_with(n, 40);
-        let b: Vec<DVec3> = (0..n)
-            .map(|i| DVec3::new((i % 13) as f64, 1.0, -0.5))
-            .collect();
-        let c: Vec<bool> = (0..n).map(|i| i % 11 == 0).collect();
+        let (n, a, b, c) = strip_system();
         let bn = b.iter().map(|v| v.length_squared()).sum::<f64>().sqrt();
         let run = |tolerance: f64, pre: Preconditioner| {
             let settings = CgSettings {
