@@ -746,6 +746,10 @@ mod tests {
             "{apart} m apart after {motion} m of motion"
         );
         assert!(
+            apart > 0.0,
+            "the mixed sweeps ran: not the f64 sweeps' bits"
+        );
+        assert!(
             it_mixed <= it_plain + it_plain / 10,
             "mixed {it_mixed} vs f64 {it_plain} iterations"
         );
