@@ -947,22 +947,22 @@ pub(crate) mod tests {
                 (x, info.iterations)
             })
         };
-        let (x1, it1) = run(1, Preconditioner::BlockSsorBisected(1.0));
-        let (x2, it2) = run(2, Preconditioner::BlockSsorBisected(1.0));
-        assert_eq!(it1, it2);
-        assert!(
-            x1.iter()
-                .zip(&x2)
-                .all(|(p, q)| p.to_array() == q.to_array())
-        );
-        let (m1, mit1) = run(1, Preconditioner::BlockSsorBisectedMixed(1.0));
-        let (m2, mit2) = run(2, Preconditioner::BlockSsorBisectedMixed(1.0));
-        assert_eq!(mit1, mit2);
-        assert!(
-            m1.iter()
-                .zip(&m2)
-                .all(|(p, q)| p.to_array() == q.to_array())
-        );
+        let mut it1 = 0;
+        for pre in [
+            Preconditioner::BlockSsorBisectedMixed(1.0),
+            Preconditioner::BlockSsorBisected(1.0),
+        ] {
+            let (x1, i1) = run(1, pre);
+            let (x2, i2) = run(2, pre);
+            assert_eq!(i1, i2, "{pre:?}");
+            assert!(
+                x1.iter()
+                    .zip(&x2)
+                    .all(|(p, q)| p.to_array() == q.to_array()),
+                "{pre:?}"
+            );
+            it1 = i1;
+        }
         let (_, plain) = run(2, Preconditioner::BlockSsor(1.0));
         assert!(
             it1 <= plain + plain / 2 + 2,
