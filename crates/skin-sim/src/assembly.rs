@@ -262,7 +262,7 @@ impl Assembly {
             if t.k == 0.0 {
                 return;
             }
-            let p = t.v.map(|q| x[q as usize]);
+            let p = crate::forces::gather4(x, &t.v);
             let (e1, e2, e3) = (p[1] - p[0], p[2] - p[0], p[3] - p[0]);
             let (g1, g2, g3) = (e2.cross(e3), e3.cross(e1), e1.cross(e2));
             let g = [-(g1 + g2 + g3), g1, g2, g3];
@@ -271,7 +271,7 @@ impl Assembly {
             let scale = eta * b * a;
             let bi = b * inv_eta;
             *out = TetRowData {
-                rg: g.map(|gi| scale * gi),
+                rg: [scale * g[0], scale * g[1], scale * g[2], scale * g[3]],
                 force: -bi * (c + zv * a * gv),
                 kv: -bi * a * gv,
             };

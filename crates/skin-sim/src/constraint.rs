@@ -17,7 +17,7 @@
 //! (about 12 tets per column of two free vertices) and the sweeps only trade violation between
 //! neighbours (docs/model.md, "Convergence").
 
-use crate::forces::{tet_volume, tet_volume_gradient};
+use crate::forces::{gather4, tet_volume, tet_volume_gradient};
 use glam::DVec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -37,7 +37,13 @@ pub enum LambdaSolve {
 }
 
 /// The cubic `V(λ)·6 = c0 + c1 λ + c2 λ² + c3 λ³` for the move `x_i + λ d_i`.
+///
+/// `#[inline]`, as are `solve_lambda_at` and `certified_newton`: the sweeps call them once
+/// per projected tet from another codegen unit, and out of line the cubic's coefficients came
+/// back through memory and were reloaded across the stores (about a fifth of the constraint's
+/// time on the skin bench's arm; docs/benchmarks.md, session 12).
 #[must_use]
+#[inline]
 pub fn volume_cubic(x: &[DVec3; 4], d: &[DVec3; 4]) -> [f64; 4] {
     let (e2, e3, e4) = (x[1] - x[0], x[2] - x[0], x[3] - x[0]);
     let (f2, f3, f4) = (d[1] - d[0], d[2] - d[0], d[3] - d[0]);
@@ -134,6 +140,7 @@ pub fn solve_lambda(x: &[DVec3; 4], w: &[f64; 4], target: f64, mode: LambdaSolve
 }
 
 /// [`solve_lambda`] given the tet's volume gradient `g` and volume `v` at `x`.
+#[inline]
 fn solve_lambda_at(
     x: &[DVec3; 4],
     g: &[DVec3; 4],
@@ -162,6 +169,7 @@ fn solve_lambda_at(
 /// `[−R, R]`, so no other root is as close. `None` (use [`smallest_root`]) if Newton does
 /// not converge to a root or the bound does not hold, e.g. for a large correction of a
 /// near-sliver. Cheaper than the closed form (no cube roots or cosines), and the same root.
+#[inline]
 fn certified_newton(a: [f64; 4], start: f64) -> Option<f64> {
     let p = |l: f64| a[0] + l * (a[1] + l * (a[2] + l * a[3]));
     let dp = |l: f64| a[1] + l * (2.0 * a[2] + l * 3.0 * a[3]);
@@ -434,7 +442,7 @@ pub fn project_volumes_with(
             let v = if sweep == 0 && tet.iter().all(|&i| moved[i as usize] == 0) {
                 entry_volume[t]
             } else {
-                tet_volume(&tet.map(|i| x[i as usize]))
+                tet_volume(&gather4(x, tet))
             };
             let Some(target) = violated_bound(v, rest_volume[t], c, e) else {
                 outside[t] = false;
@@ -446,8 +454,8 @@ pub fn project_volumes_with(
             if sweep == 0 && v <= 0.0 {
                 stats.inverted_before += 1;
             }
-            let p = tet.map(|i| x[i as usize]);
-            let w = tet.map(|i| inv_mass[i as usize]);
+            let p = gather4(x, tet);
+            let w = gather4(inv_mass, tet);
             let Some(mv) = project_tet(&p, &w, v, target, rest_volume[t], mode) else {
                 continue;
             };
@@ -484,7 +492,7 @@ pub fn project_volumes_with(
         if lo > 0.0 && hi > 0.0 && !dirty(t, tet, moved, checked, outside) {
             continue;
         }
-        let v = tet_volume(&tet.map(|i| x[i as usize]));
+        let v = tet_volume(&gather4(x, tet));
         stats.remaining += usize::from(v < lo * (1.0 - 1e-9) || v > hi * (1.0 + 1e-9));
         stats.inverted_after += usize::from(v <= 0.0);
     }

@@ -132,6 +132,20 @@ pub fn tet_volume(x: &[DVec3; 4]) -> f64 {
     (x[1] - x[0]).dot((x[2] - x[0]).cross(x[3] - x[0])) * SIXTH
 }
 
+/// The values of `x` at a tet's four vertices. An array literal, not `tet.map(..)`: the map
+/// builds the array through a stack copy whose 16-byte reloads straddle its 24-byte stores,
+/// which stalls store-to-load forwarding in the constraint's sweeps (perf, docs/benchmarks.md).
+#[inline(always)]
+#[must_use]
+pub(crate) fn gather4<T: Copy>(x: &[T], tet: &[u32; 4]) -> [T; 4] {
+    [
+        x[tet[0] as usize],
+        x[tet[1] as usize],
+        x[tet[2] as usize],
+        x[tet[3] as usize],
+    ]
+}
+
 /// `1/6` (rounded), so that the volume kernels multiply instead of divide.
 const SIXTH: f64 = 1.0 / 6.0;
 

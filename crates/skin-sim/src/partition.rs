@@ -28,7 +28,7 @@ use crate::constraint::{
     LambdaSolve, ProjectionStats, ProjectionWorkspace, project_tet, project_volumes_with, stalled,
     violated_bound, violation_units,
 };
-use crate::forces::tet_volume;
+use crate::forces::{gather4, tet_volume};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -263,7 +263,8 @@ impl Part<'_> {
             }
             let tet = self.tets[t];
             self.checked[t] = ph.stamp;
-            let v = tet_volume(&tet.map(|i| self.x[i as usize]));
+            let p = gather4(self.x, &tet);
+            let v = tet_volume(&p);
             let Some(target) = violated_bound(v, self.rest[t], ph.c, ph.e) else {
                 self.outside[t] = false;
                 continue;
@@ -274,8 +275,7 @@ impl Part<'_> {
             if ph.first && v <= 0.0 {
                 stats.inverted_before += 1;
             }
-            let p = tet.map(|i| self.x[i as usize]);
-            let w = tet.map(|i| self.inv[i as usize]);
+            let w = gather4(self.inv, &tet);
             let Some(mv) = project_tet(&p, &w, v, target, self.rest[t], ph.mode) else {
                 continue;
             };
@@ -455,7 +455,13 @@ pub fn project_volumes_split(
     // a tet found inside its range (relative 1e-12) and untouched since is inside at 1e-9
     let positions = |t: usize| {
         let base = if (e0..e1).contains(&t) { b } else { 0 };
-        part.tets[t].map(|i| ws.x[i as usize + base])
+        let q = part.tets[t];
+        [
+            ws.x[q[0] as usize + base],
+            ws.x[q[1] as usize + base],
+            ws.x[q[2] as usize + base],
+            ws.x[q[3] as usize + base],
+        ]
     };
     let untouched = |t: usize| {
         let base = if (e0..e1).contains(&t) { b } else { 0 };
