@@ -184,7 +184,11 @@ struct Vectors {
 
 /// How the sweeps read an off-diagonal block, by its position `q` in the sweep order.
 trait SweepBlocks: Copy + Send + Sync {
-    fn block(&self, q: usize) -> DMat3;
+    /// `f(block, col[q])` for the blocks `q` in `lo..hi`, in order (one bounds check per
+    /// range, not per block).
+    fn each(&self, lo: usize, hi: usize, col: &[u32], f: impl FnMut(DMat3, usize));
+    /// [`SweepBlocks::each`] from `hi - 1` down to `lo`.
+    fn each_rev(&self, lo: usize, hi: usize, col: &[u32], f: impl FnMut(DMat3, usize));
 }
 
 /// The system's own `f64` blocks, through the bisection's slot list.
@@ -196,8 +200,16 @@ struct Slotted<'a> {
 
 impl SweepBlocks for Slotted<'_> {
     #[inline(always)]
-    fn block(&self, q: usize) -> DMat3 {
-        self.blocks[self.slot[q] as usize]
+    fn each(&self, lo: usize, hi: usize, col: &[u32], mut f: impl FnMut(DMat3, usize)) {
+        for (&s, &c) in self.slot[lo..hi].iter().zip(&col[lo..hi]) {
+            f(self.blocks[s as usize], c as usize);
+        }
+    }
+    #[inline(always)]
+    fn each_rev(&self, lo: usize, hi: usize, col: &[u32], mut f: impl FnMut(DMat3, usize)) {
+        for (&s, &c) in self.slot[lo..hi].iter().zip(&col[lo..hi]).rev() {
+            f(self.blocks[s as usize], c as usize);
+        }
     }
 }
 
@@ -209,14 +221,27 @@ struct Packed<'a>(&'a [Mat3]);
 
 impl SweepBlocks for Packed<'_> {
     #[inline(always)]
-    fn block(&self, q: usize) -> DMat3 {
-        let m = &self.0[q];
-        DMat3::from_cols(
-            m.x_axis.as_dvec3(),
-            m.y_axis.as_dvec3(),
-            m.z_axis.as_dvec3(),
-        )
+    fn each(&self, lo: usize, hi: usize, col: &[u32], mut f: impl FnMut(DMat3, usize)) {
+        for (m, &c) in self.0[lo..hi].iter().zip(&col[lo..hi]) {
+            f(widen(m), c as usize);
+        }
     }
+    #[inline(always)]
+    fn each_rev(&self, lo: usize, hi: usize, col: &[u32], mut f: impl FnMut(DMat3, usize)) {
+        for (m, &c) in self.0[lo..hi].iter().zip(&col[lo..hi]).rev() {
+            f(widen(m), c as usize);
+        }
+    }
+}
+
+/// An `f32` block widened to `f64`.
+#[inline(always)]
+fn widen(m: &Mat3) -> DMat3 {
+    DMat3::from_cols(
+        m.x_axis.as_dvec3(),
+        m.y_axis.as_dvec3(),
+        m.z_axis.as_dvec3(),
+    )
 }
 
 /// The read-only data of one half's sweeps.
@@ -239,12 +264,12 @@ impl<B: SweepBlocks> Half<'_, B> {
         for o in 0..ya.len() {
             let s = self.seg[self.off + o];
             let (mut a, mut b) = (ra[o], rb[o]);
-            for q in s[0] as usize..s[1] as usize {
-                let m = self.blocks.block(q);
-                let c = self.col[q] as usize - self.off;
-                a -= m * ya[c];
-                b -= m * yb[c];
-            }
+            let off = self.off;
+            self.blocks
+                .each(s[0] as usize, s[1] as usize, self.col, |m, c| {
+                    a -= m * ya[c - off];
+                    b -= m * yb[c - off];
+                });
             let pinv = self.pinv[self.off + o];
             ya[o] = pinv * a;
             yb[o] = pinv * b;
@@ -253,6 +278,12 @@ impl<B: SweepBlocks> Half<'_, B> {
 
     /// `(D̃ + U')·t = c` on this half, first setting `c ← z + β·c` when `beta` is given (the
     /// previous iteration's direction update, fused).
+    ///
+    /// A row subtracts its blocks from the farthest column down to the nearest: the nearest
+    /// is usually the row swept just before, whose `t` is the last to be ready, so the chain
+    /// from row to row runs through one block product instead of the whole row's sum (the
+    /// forward sweeps' ascending columns already end at their nearest). Measured: the torso's
+    /// solve about 7 % faster (docs/benchmarks.md, session 12).
     fn upper(&self, c: &mut [DVec3], z: &[DVec3], beta: Option<f64>, t: &mut [DVec3]) {
         for o in (0..t.len()).rev() {
             if let Some(beta) = beta {
@@ -260,9 +291,11 @@ impl<B: SweepBlocks> Half<'_, B> {
             }
             let s = self.seg[self.off + o];
             let mut acc = c[o];
-            for q in s[1] as usize..s[2] as usize {
-                acc -= self.blocks.block(q) * t[self.col[q] as usize - self.off];
-            }
+            let off = self.off;
+            self.blocks
+                .each_rev(s[1] as usize, s[2] as usize, self.col, |m, c| {
+                    acc -= m * t[c - off];
+                });
             t[o] = self.pinv[self.off + o] * acc;
         }
     }
@@ -557,12 +590,15 @@ impl RoundContext<'_> {
                         let q = hf.off + o;
                         let s = hf.seg[q];
                         let mut acc = cc[q] - w2 * (dg[q] * tt[q]);
-                        for k in s[2] as usize..s[3] as usize {
-                            acc += hf.blocks.block(k) * tt[hf.col[k] as usize];
-                        }
-                        for k in s[0] as usize..s[1] as usize {
-                            acc -= hf.blocks.block(k) * us[hf.col[k] as usize - hf.off];
-                        }
+                        hf.blocks
+                            .each(s[2] as usize, s[3] as usize, hf.col, |m, c| {
+                                acc += m * tt[c];
+                            });
+                        let off = hf.off;
+                        hf.blocks
+                            .each(s[0] as usize, s[1] as usize, hf.col, |m, c| {
+                                acc -= m * us[c - off];
+                            });
                         us[o] = hf.pinv[q] * acc;
                         cq += cc[q].dot(tt[q] + us[o]);
                     }
