@@ -585,6 +585,10 @@ impl SkinBody {
     }
 
     /// Advances the body by `h` seconds: forces, implicit Euler, geometric volume constraint.
+    ///
+    /// The step runs on one of rayon's worker threads (one entry into the pool per step), so
+    /// that its parallel phases (assembly, solve, the constraint's sweeps and count) fork and
+    /// join inside the pool instead of each waking the workers and then the calling thread.
     pub fn step(&mut self, h: f64) -> Result<SkinStepStats, SkinError> {
         if !(h > 0.0 && h.is_finite()) {
             return Err(SkinError::Parameter {
@@ -593,6 +597,11 @@ impl SkinBody {
                 expected: "a positive time step in s",
             });
         }
+        rayon::scope(|_| self.step_in_pool(h))
+    }
+
+    /// [`SkinBody::step`] on a worker thread.
+    fn step_in_pool(&mut self, h: f64) -> Result<SkinStepStats, SkinError> {
         let t0 = Instant::now();
         let mut stats = SkinStepStats::default();
         self.global_volume_forces(h);
