@@ -960,7 +960,9 @@ impl Cloth {
 
     /// Advances by one implicit-Euler step of `dt` seconds (Baraff–Witkin 1998).
     ///
-    /// Does not allocate after the first step. On error the state is left unchanged.
+    /// Does not allocate after the first step. On error the state is left unchanged. The step
+    /// runs on one of rayon's worker threads (one entry into the pool per step), so that its
+    /// parallel kernels and solve fork and join inside the pool.
     pub fn step(&mut self, dt: f64) -> Result<ClothStepStats, ClothError> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(bad(
@@ -968,6 +970,11 @@ impl Cloth {
                 format!("time step must be positive and finite, got {dt}"),
             ));
         }
+        rayon::scope(|_| self.step_in_pool(dt))
+    }
+
+    /// [`Cloth::step`] on a worker thread.
+    fn step_in_pool(&mut self, dt: f64) -> Result<ClothStepStats, ClothError> {
         if let Some(i) =
             (0..self.x.len()).find(|&i| !(self.x[i].is_finite() && self.v[i].is_finite()))
         {
