@@ -487,7 +487,8 @@ impl CoupledStepper {
     }
 }
 
-/// Runs `f` on a thread of rayon's pool, the calling engine thread waiting for it.
+/// Runs `f` on a thread of rayon's pool, the calling engine thread waiting for it (the
+/// engines' steps do this themselves; the refit and the exchange go through here).
 ///
 /// The skin and cloth threads each drive a step while the other does too. Run on the engine
 /// threads themselves, their parallel work would share two cores among four busy threads,
@@ -525,11 +526,11 @@ fn skin_worker(
     while let Ok(cmd) = rx.recv() {
         match cmd {
             SkinCmd::Step(dt) => {
-                // In the pool (see `in_pool`).
+                // `SkinBody::step` runs in the pool itself (see `in_pool`).
                 let stats = if rigid {
                     Ok(skin_sim::SkinStepStats::default())
                 } else {
-                    in_pool(|| body.step(dt))
+                    body.step(dt)
                 };
                 let stats = match stats {
                     Ok(s) => s,
@@ -660,7 +661,8 @@ fn cloth_worker(
             ClothCmd::Step(dt) => {
                 let t0 = Instant::now();
                 cloth.set_contact_constraints(holds.drain(..));
-                match in_pool(|| cloth.step(dt)) {
+                // `Cloth::step` runs in the pool itself (see `in_pool`).
+                match cloth.step(dt) {
                     Ok(stats) => {
                         let _ = tx.send(ClothReply::Stepped(t0.elapsed().as_secs_f64(), stats));
                     }

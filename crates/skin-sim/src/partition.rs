@@ -455,13 +455,7 @@ pub fn project_volumes_split(
     // a tet found inside its range (relative 1e-12) and untouched since is inside at 1e-9
     let positions = |t: usize| {
         let base = if (e0..e1).contains(&t) { b } else { 0 };
-        let q = part.tets[t];
-        [
-            ws.x[q[0] as usize + base],
-            ws.x[q[1] as usize + base],
-            ws.x[q[2] as usize + base],
-            ws.x[q[3] as usize + base],
-        ]
+        gather4(&ws.x[base..], &part.tets[t])
     };
     let untouched = |t: usize| {
         let base = if (e0..e1).contains(&t) { b } else { 0 };
