@@ -261,16 +261,16 @@ impl<B: SweepBlocks> Half<'_, B> {
     fn lower2(&self, rhs: [&[DVec3]; 2], y: [&mut [DVec3]; 2]) {
         let [ra, rb] = rhs;
         let [ya, yb] = y;
+        let off = self.off;
         for o in 0..ya.len() {
-            let s = self.seg[self.off + o];
+            let s = self.seg[off + o];
             let (mut a, mut b) = (ra[o], rb[o]);
-            let off = self.off;
             self.blocks
                 .each(s[0] as usize, s[1] as usize, self.col, |m, c| {
                     a -= m * ya[c - off];
                     b -= m * yb[c - off];
                 });
-            let pinv = self.pinv[self.off + o];
+            let pinv = self.pinv[off + o];
             ya[o] = pinv * a;
             yb[o] = pinv * b;
         }
@@ -283,20 +283,20 @@ impl<B: SweepBlocks> Half<'_, B> {
     /// is usually the row swept just before, whose `t` is the last to be ready, so the chain
     /// from row to row runs through one block product instead of the whole row's sum (the
     /// forward sweeps' ascending columns already end at their nearest). Measured: the torso's
-    /// solve about 7 % faster (docs/benchmarks.md, session 12).
+    /// solve median 8.71–8.85 → 8.38–8.43 ms (docs/benchmarks.md, session 12).
     fn upper(&self, c: &mut [DVec3], z: &[DVec3], beta: Option<f64>, t: &mut [DVec3]) {
+        let off = self.off;
         for o in (0..t.len()).rev() {
             if let Some(beta) = beta {
                 c[o] = z[o] + beta * c[o];
             }
-            let s = self.seg[self.off + o];
+            let s = self.seg[off + o];
             let mut acc = c[o];
-            let off = self.off;
             self.blocks
                 .each_rev(s[1] as usize, s[2] as usize, self.col, |m, c| {
                     acc -= m * t[c - off];
                 });
-            t[o] = self.pinv[self.off + o] * acc;
+            t[o] = self.pinv[off + o] * acc;
         }
     }
 }
@@ -586,15 +586,15 @@ impl RoundContext<'_> {
                 let sweep = |h: usize, us: &mut [DVec3]| -> f64 {
                     let hf = halves[h];
                     let mut cq = 0.0;
+                    let off = hf.off;
                     for o in 0..us.len() {
-                        let q = hf.off + o;
+                        let q = off + o;
                         let s = hf.seg[q];
                         let mut acc = cc[q] - w2 * (dg[q] * tt[q]);
                         hf.blocks
                             .each(s[2] as usize, s[3] as usize, hf.col, |m, c| {
                                 acc += m * tt[c];
                             });
-                        let off = hf.off;
                         hf.blocks
                             .each(s[0] as usize, s[1] as usize, hf.col, |m, c| {
                                 acc -= m * us[c - off];

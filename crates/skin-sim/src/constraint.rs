@@ -40,8 +40,8 @@ pub enum LambdaSolve {
 ///
 /// `#[inline]`, as are `solve_lambda_at` and `certified_newton`: the sweeps call them once
 /// per projected tet from another codegen unit, and out of line the cubic's coefficients came
-/// back through memory and were reloaded across the stores (about a fifth of the constraint's
-/// time on the skin bench's arm; docs/benchmarks.md, session 12).
+/// back through memory and were reloaded across the stores (the arm's constraint median
+/// 1.50 → 1.24 ms with the hints alone; docs/benchmarks.md, session 12).
 #[must_use]
 #[inline]
 pub fn volume_cubic(x: &[DVec3; 4], d: &[DVec3; 4]) -> [f64; 4] {
