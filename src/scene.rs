@@ -292,6 +292,10 @@ pub enum Selection {
     Vertices(Vec<u32>),
 }
 
+/// The highest `coupling.subdivision` level a scene may ask for (52 contact points per cloth
+/// triangle).
+pub const MAX_CONTACT_SUBDIVISION: u32 = 8;
+
 /// Contact parameters.
 #[derive(Clone, Copy, Debug, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -409,6 +413,13 @@ impl Scene {
             bail!(
                 "field `coupling.friction` = {}: μ must be in [0, 10)",
                 c.friction
+            );
+        }
+        if c.subdivision > MAX_CONTACT_SUBDIVISION {
+            bail!(
+                "field `coupling.subdivision` = {}: use 0 to {MAX_CONTACT_SUBDIVISION} (level s \
+                 tests (s + 2)(s + 3)/2 − 3 points per cloth triangle; the scenes use 1)",
+                c.subdivision
             );
         }
         if !(c.band_outside > 0.0

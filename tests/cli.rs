@@ -169,6 +169,23 @@ fn check_rejects_absurd_parameters_and_missing_meshes() {
     std::fs::write(&f, base.replace("friction: 0.4", "friction: -1.0")).expect("write");
     let o = snug().arg("check").arg(&f).output().expect("run");
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("friction"));
+    // absurd sizes: a clear error, not an allocation abort
+    for (from, to, field) in [
+        ("subdivision: 1", "subdivision: 40", "coupling.subdivision"),
+        (
+            "segments_around: 32",
+            "segments_around: 100000000",
+            "segments",
+        ),
+    ] {
+        std::fs::write(&f, base.replace(from, to)).expect("write");
+        let o = snug().arg("check").arg(&f).output().expect("run");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains(field) && !err.contains("panicked"),
+            "{err}"
+        );
+    }
     let mh =
         "shape: MorphTargets(skeleton: \"nope1.obj\", muscle: \"nope2.obj\", skin: \"nope3.obj\"),";
     let start = base.find("shape: Tube(").expect("tube");

@@ -152,13 +152,28 @@ struct Panels {
 
 impl Panels {
     /// Adds an `(nu+1) × (nv+1)` grid; `f(i, j)` gives `(pattern, position, centre)` (see
-    /// [`Garment::centres`]). Returns the index function base.
+    /// [`Garment::centres`]). Returns the index function base, or an error naming the
+    /// resolution if the garment would have more than [`MAX_GARMENT_VERTICES`] vertices.
     fn grid(
         &mut self,
         nu: usize,
         nv: usize,
         f: impl Fn(usize, usize) -> (DVec2, DVec3, DVec3),
-    ) -> Grid {
+    ) -> Result<Grid, ClothError> {
+        let total = (nu + 1)
+            .checked_mul(nv + 1)
+            .and_then(|n| n.checked_add(self.pos.len()))
+            .filter(|&n| n <= MAX_GARMENT_VERTICES);
+        if total.is_none() {
+            return Err(bad(
+                "resolution",
+                format!(
+                    "the garment would have more than {MAX_GARMENT_VERTICES} vertices \
+                     (a panel of {} × {} divisions); use a coarser resolution",
+                    nu, nv
+                ),
+            ));
+        }
         let base = self.pos.len() as u32;
         for j in 0..=nv {
             for i in 0..=nu {
@@ -181,7 +196,7 @@ impl Panels {
                 self.tris.push([a, c, d]);
             }
         }
-        g
+        Ok(g)
     }
 
     fn finish(self, name: &str, seams: Vec<[u32; 2]>, pins: Vec<u32>, pl: Placement) -> Garment {
@@ -217,6 +232,11 @@ impl Grid {
     }
 }
 
+/// The most vertices a generated garment may have (its indices are `u32`, and a garment
+/// this size already needs several GiB to simulate; the scenes' garments have a few
+/// thousand).
+pub const MAX_GARMENT_VERTICES: usize = 4_000_000;
+
 fn divisions(field: &str, length: f64, resolution: f64, min: usize) -> Result<usize, ClothError> {
     positive(field, length)?;
     positive("resolution", resolution)?;
@@ -247,7 +267,7 @@ pub fn rectangle(
         let v = height * j as f64 / nv as f64;
         let pos = placement.centre + e1 * (u - 0.5 * width) + a * (v - 0.5 * height);
         (DVec2::new(u, v), pos, pos)
-    });
+    })?;
     let pins = vec![g.at(0, nv), g.at(nu, nv)];
     Ok(p.finish("rectangle", Vec::new(), pins, placement))
 }
@@ -274,7 +294,7 @@ pub fn band(
         let ring = placement.centre + a * (v - 0.5 * width);
         let pos = ring + radius * (th.cos() * e1 + th.sin() * e2);
         (DVec2::new(u, v), pos, ring)
-    });
+    })?;
     let seams = (0..=nv).map(|j| [g.at(0, j), g.at(nu, j)]).collect();
     Ok(p.finish("band", seams, Vec::new(), placement))
 }
@@ -340,7 +360,7 @@ fn add_tube(
         };
         let ring = top + (lean - a) * (1.0 - f) * size.length;
         (uv, ring_point(ring, e1, e2, c / TAU, t), ring)
-    });
+    })?;
     seams.extend((0..=nv).map(|j| [g.at(0, j), g.at(nu, j)]));
     Ok(g)
 }
@@ -597,7 +617,7 @@ pub fn bra(size: BraSize, resolution: f64, placement: Placement) -> Result<Garme
             ring_point(bottom + a * v, e1, e2, r, t),
             bottom + a * v,
         )
-    });
+    })?;
     seams.extend((0..=nv).map(|j| [gb.at(0, j), gb.at(nu, j)]));
     let front = nu / 2;
     let mut pins = vec![gb.at(0, nv / 2)];
@@ -619,7 +639,7 @@ pub fn bra(size: BraSize, resolution: f64, placement: Placement) -> Result<Garme
                 base + a * (0.8 * hgt) + radial * bulge,
                 top + a * (0.8 * hgt),
             )
-        });
+        })?;
         for k in 0..=nc {
             seams.push([gc.at(k, 0), gb.at(start + k, nv)]);
         }
@@ -645,6 +665,33 @@ mod tests {
         );
         assert!(band(0.2, 0.03, -1.0, 0.035, pl).is_err());
         assert!(band(0.2, f64::NAN, 0.01, 0.035, pl).is_err());
+    }
+
+    /// A resolution that would give millions of vertices is refused before the mesh is
+    /// allocated, naming the resolution (a skirt at 0.11 mm used to abort on allocation).
+    #[test]
+    fn oversized_garments_are_refused() {
+        let pl = Placement::default();
+        let size = TubeSize {
+            top_circumference: 0.7,
+            bottom_circumference: 1.0,
+            length: 0.5,
+        };
+        let fine = [
+            rectangle(10.0, 10.0, 0.004, pl).map(|g| g.vertex_count()),
+            tube(size, 0.00011, pl).map(|g| g.vertex_count()),
+            band(0.2, 0.03, 0.000_01, 0.035, pl).map(|g| g.vertex_count()),
+        ];
+        for r in fine {
+            let err = r.expect_err("must fail").to_string();
+            assert!(
+                err.contains("resolution") && err.contains("4000000"),
+                "{err}"
+            );
+        }
+        // the same shapes at a usable resolution still build
+        assert!(rectangle(10.0, 10.0, 0.05, pl).is_ok());
+        assert!(tube(size, 0.01, pl).is_ok());
     }
 
     fn trousers_size(leg_spacing: Option<f64>, leg_splay_deg: f64) -> TrousersSize {

@@ -616,6 +616,10 @@ impl Default for TubeParams {
 }
 
 impl TubeParams {
+    /// The most tets a generated tube may have (12 per quad): over a hundred times the
+    /// largest body of the scenes.
+    pub const MAX_TETS: usize = 5_000_000;
+
     /// Chooses segment counts so the tube has about `tets` tets (12 per quad), with quads of
     /// roughly equal side.
     #[must_use]
@@ -681,6 +685,17 @@ impl TubeParams {
                     expected: "positive lengths in m with subcutis_depth < skeleton_depth < the smallest semi-axis, ≥ 3 segments around",
                 });
             }
+        }
+        let tets = self
+            .segments_around
+            .checked_mul(self.segments_along)
+            .and_then(|q| q.checked_mul(12));
+        if tets.is_none_or(|t| t > Self::MAX_TETS) {
+            return Err(SkinError::Parameter {
+                field: "segments",
+                value: self.segments_around as f64 * self.segments_along as f64 * 12.0,
+                expected: "segments_around × segments_along × 12 tets ≤ 5,000,000 (the paper's largest body has 40,722)",
+            });
         }
         if self
             .profile

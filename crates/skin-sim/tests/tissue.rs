@@ -70,6 +70,33 @@ fn degenerate_triangle_is_named() {
     assert!(err.contains("degenerate"), "{err}");
 }
 
+/// A tube too fine to build is refused before anything is allocated, with the field named
+/// (it used to abort on a 96 GB allocation).
+#[test]
+fn oversized_tube_is_refused() {
+    for (around, along) in [(100_000_000, 40), (usize::MAX / 2, 3), (1500, 300)] {
+        let err = TubeParams {
+            segments_around: around,
+            segments_along: along,
+            ..TubeParams::default()
+        }
+        .targets()
+        .expect_err("must fail")
+        .to_string();
+        assert!(
+            err.contains("segments") && err.contains("5,000,000"),
+            "{err}"
+        );
+    }
+    // just under the cap (1,000 × 416 quads = 4,992,000 tets) the targets still build
+    let ok = TubeParams {
+        segments_around: 1000,
+        segments_along: 416,
+        ..TubeParams::default()
+    };
+    assert!(ok.targets().is_ok());
+}
+
 #[test]
 fn mismatched_topology_is_named() {
     let mut t = arm(8, 3);
