@@ -15,6 +15,7 @@ pub mod section;
 
 pub use glam::{DMat3, DVec3};
 pub mod implicit;
+mod prefetch;
 pub mod solve;
 pub mod sparse;
 mod ssor_bisected;

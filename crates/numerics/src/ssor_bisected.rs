@@ -13,6 +13,7 @@
 //! Each half is swept in a fixed order and the two halves' sums are added in a fixed order,
 //! so the result is bit-identical whatever the rayon thread count.
 
+use crate::prefetch::{Prefetch, ROWS_AHEAD};
 use crate::solve::{CgSettings, PatternKey, SolveError, SolveInfo, block_inverse};
 use crate::sparse::{BlockMatrix, BlockPattern};
 use glam::{DMat3, DVec3, Mat3};
@@ -189,6 +190,8 @@ trait SweepBlocks: Copy + Send + Sync {
     fn each(&self, lo: usize, hi: usize, col: &[u32], f: impl FnMut(DMat3, usize));
     /// [`SweepBlocks::each`] from `hi - 1` down to `lo`.
     fn each_rev(&self, lo: usize, hi: usize, col: &[u32], f: impl FnMut(DMat3, usize));
+    /// Prefetches the blocks `lo..hi` (a hint: no effect on results).
+    fn prefetch(&self, pf: Prefetch, lo: usize, hi: usize);
 }
 
 /// The system's own `f64` blocks, through the bisection's slot list.
@@ -209,6 +212,15 @@ impl SweepBlocks for Slotted<'_> {
     fn each_rev(&self, lo: usize, hi: usize, col: &[u32], mut f: impl FnMut(DMat3, usize)) {
         for (&s, &c) in self.slot[lo..hi].iter().zip(&col[lo..hi]).rev() {
             f(self.blocks[s as usize], c as usize);
+        }
+    }
+    /// A segment's slots ascend inside one CSR row, so its blocks lie between its first and
+    /// last slot's.
+    #[inline(always)]
+    fn prefetch(&self, pf: Prefetch, lo: usize, hi: usize) {
+        if hi > lo {
+            let (a, b) = (self.slot[lo] as usize, self.slot[hi - 1] as usize);
+            pf.range(&self.blocks[a], &self.blocks[b]);
         }
     }
 }
@@ -232,6 +244,12 @@ impl SweepBlocks for Packed<'_> {
             f(widen(m), c as usize);
         }
     }
+    #[inline(always)]
+    fn prefetch(&self, pf: Prefetch, lo: usize, hi: usize) {
+        if hi > lo {
+            pf.range(&self.0[lo], &self.0[hi - 1]);
+        }
+    }
 }
 
 /// An `f32` block widened to `f64`.
@@ -253,6 +271,8 @@ struct Half<'a, B> {
     col: &'a [u32],
     blocks: B,
     pinv: &'a [DMat3],
+    /// Each sweep asks for the blocks of the row [`ROWS_AHEAD`] rows ahead.
+    pf: Prefetch,
 }
 
 impl<B: SweepBlocks> Half<'_, B> {
@@ -263,6 +283,11 @@ impl<B: SweepBlocks> Half<'_, B> {
         let [ya, yb] = y;
         let off = self.off;
         for o in 0..ya.len() {
+            if o + ROWS_AHEAD < ya.len() {
+                let ahead = self.seg[off + o + ROWS_AHEAD];
+                self.blocks
+                    .prefetch(self.pf, ahead[0] as usize, ahead[1] as usize);
+            }
             let s = self.seg[off + o];
             let (mut a, mut b) = (ra[o], rb[o]);
             self.blocks
@@ -289,6 +314,11 @@ impl<B: SweepBlocks> Half<'_, B> {
         for o in (0..t.len()).rev() {
             if let Some(beta) = beta {
                 c[o] = z[o] + beta * c[o];
+            }
+            if o >= ROWS_AHEAD {
+                let ahead = self.seg[off + o - ROWS_AHEAD];
+                self.blocks
+                    .prefetch(self.pf, ahead[1] as usize, ahead[2] as usize);
             }
             let s = self.seg[off + o];
             let mut acc = c[o];
@@ -520,6 +550,7 @@ impl RoundContext<'_> {
             col: &bis.col,
             blocks,
             pinv: self.pinv,
+            pf: Prefetch::new(),
         });
         let energy = |y: &[DVec3]| -> f64 { (0..nf).map(|q| y[q].dot(dg[q] * y[q])).sum() };
         // δ0 = (Sb)ᵀ P⁻¹ (Sb) = b̂ᵀ D̃ b̂, b̂ = (D̃ + L')⁻¹ Sb (into `u`, free until the loop),
@@ -589,6 +620,13 @@ impl RoundContext<'_> {
                     let off = hf.off;
                     for o in 0..us.len() {
                         let q = off + o;
+                        if o + ROWS_AHEAD < us.len() {
+                            let ahead = hf.seg[q + ROWS_AHEAD];
+                            hf.blocks
+                                .prefetch(hf.pf, ahead[0] as usize, ahead[1] as usize);
+                            hf.blocks
+                                .prefetch(hf.pf, ahead[2] as usize, ahead[3] as usize);
+                        }
                         let s = hf.seg[q];
                         let mut acc = cc[q] - w2 * (dg[q] * tt[q]);
                         hf.blocks
