@@ -7,8 +7,8 @@
 //! session 13). The instruction comes from `pulp`'s safe wrapper of `_mm_prefetch` (SSE, on
 //! every x86-64); on other targets [`Prefetch::range`] does nothing.
 
-/// How many rows ahead of the row being swept the sweeps prefetch (measured: 2–16 all help on
-/// the arm bench; 4 is in the middle).
+/// How many rows ahead of the row being swept the sweeps prefetch (on the torso bench 2, 4 and
+/// 8 measured alike, 16 a little worse).
 pub(crate) const ROWS_AHEAD: usize = 4;
 
 /// `_MM_HINT_T0`: into all cache levels.
