@@ -232,9 +232,8 @@ impl Grid {
     }
 }
 
-/// The most vertices a generated garment may have (its indices are `u32`, and a garment
-/// this size already needs several GiB to simulate; the scenes' garments have a few
-/// thousand).
+/// The most vertices a generated garment may have (its indices are `u32`; the scenes'
+/// garments have a few hundred to a few thousand).
 pub const MAX_GARMENT_VERTICES: usize = 4_000_000;
 
 fn divisions(field: &str, length: f64, resolution: f64, min: usize) -> Result<usize, ClothError> {

@@ -616,8 +616,8 @@ impl Default for TubeParams {
 }
 
 impl TubeParams {
-    /// The most tets a generated tube may have (12 per quad): over a hundred times the
-    /// largest body of the scenes.
+    /// The most tets a generated tube may have (12 per quad): over a hundred times the paper's
+    /// largest body (40,722 tets). [`TubeParams::targets`]' error quotes it.
     pub const MAX_TETS: usize = 5_000_000;
 
     /// Chooses segment counts so the tube has about `tets` tets (12 per quad), with quads of

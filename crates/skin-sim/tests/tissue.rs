@@ -88,6 +88,11 @@ fn oversized_tube_is_refused() {
             "{err}"
         );
     }
+    assert_eq!(
+        TubeParams::MAX_TETS,
+        5_000_000,
+        "the error message quotes the cap"
+    );
     // just under the cap (1,000 × 416 quads = 4,992,000 tets) the targets still build
     let ok = TubeParams {
         segments_around: 1000,
