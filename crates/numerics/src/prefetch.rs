@@ -3,8 +3,10 @@
 //! The SSOR sweeps read each row's blocks through a slot list, one row after another along a
 //! chain of dependencies, and on this project's 2-core VM a single-thread profile put half of
 //! the backward sweep's samples on its first block load (the blocks come from L3 or memory).
-//! Asking for a row's blocks a few rows ahead hides that latency (docs/benchmarks.md,
-//! session 13). The instruction comes from `pulp`'s safe wrapper of `_mm_prefetch` (SSE, on
+//! Asking for a row's blocks a few rows ahead hides that latency where memory is contended
+//! (criterion, alternated, in the VM's slow phases: arm step 5–27 % and torso 10–20 % faster);
+//! on a quiet machine the hardware prefetchers already follow the nearly sequential reads and
+//! nine alternated rounds showed no difference (docs/benchmarks.md, session 13). The instruction comes from `pulp`'s safe wrapper of `_mm_prefetch` (SSE, on
 //! every x86-64); on other targets [`Prefetch::range`] does nothing.
 
 /// How many rows ahead of the row being swept the sweeps prefetch (on the torso bench 2, 4 and
