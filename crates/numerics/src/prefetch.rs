@@ -6,8 +6,9 @@
 //! Asking for a row's blocks a few rows ahead hides that latency where memory is contended
 //! (criterion, alternated, in the VM's slow phases: arm step 5–27 % and torso 10–20 % faster);
 //! on a quiet machine the hardware prefetchers already follow the nearly sequential reads and
-//! nine alternated rounds showed no difference (docs/benchmarks.md, session 13). The instruction comes from `pulp`'s safe wrapper of `_mm_prefetch` (SSE, on
-//! every x86-64); on other targets [`Prefetch::range`] does nothing.
+//! nine alternated rounds showed no difference (docs/benchmarks.md, session 13). The
+//! instruction comes from `pulp`'s safe wrapper of `_mm_prefetch` (SSE, on every x86-64); on
+//! other targets [`Prefetch::range`] does nothing.
 
 /// How many rows ahead of the row being swept the sweeps prefetch (on the torso bench 2, 4 and
 /// 8 measured alike, 16 a little worse).
@@ -34,8 +35,8 @@ impl Prefetch {
         }
     }
 
-    /// Asks for the cache lines from the start of `first` to the end of `last` (two elements
-    /// of one slice, `first` at the lower address or either order).
+    /// Asks for the cache lines from the start of the lower of `first` and `last` to the end
+    /// of the higher (two elements of one slice, in either order).
     #[inline(always)]
     pub(crate) fn range<T>(self, first: &T, last: &T) {
         #[cfg(any(target_arch = "x86_64", target_arch = "x86"))]
