@@ -308,10 +308,11 @@ pub enum Preconditioner {
     /// a serial forward and backward sweep. Needs a symmetric matrix. An `ω` outside `(0, 2)`
     /// is taken as `1`.
     BlockSsor(f64),
-    /// Block SSOR with relaxation `ω` on each half of a breadth-first bisection of the free
-    /// rows (a small interface: one cross-section of a limb), the coupling between the halves
-    /// kept in the operator: the two halves' sweeps run on two threads, at a few more
-    /// iterations than [`Preconditioner::BlockSsor`] (`src/ssor_bisected.rs`). Needs a
+    /// Block SSOR with relaxation `ω` over the free rows ordered by a breadth-first bisection:
+    /// two halves that share no block, then the separator between them (one cross-section
+    /// of a limb). The two halves' sweeps run on two threads and the small separator's on
+    /// one; the preconditioner is the whole SSOR of that ordering, so CG takes about as many
+    /// iterations as with [`Preconditioner::BlockSsor`] (`src/ssor_bisected.rs`). Needs a
     /// symmetric matrix; bit-identical whatever the thread count.
     BlockSsorBisected(f64),
     /// [`Preconditioner::BlockSsorBisected`] with the sweeps reading `f32` copies of the
@@ -924,8 +925,8 @@ pub(crate) mod tests {
     }
 
     /// The bisected SSOR gives bit-identical results on one and two rayon threads (the
-    /// system is large enough for its halves to run in parallel), a few more iterations than
-    /// plain SSOR at most.
+    /// system is large enough for its halves to run in parallel), and about as many iterations
+    /// as plain SSOR.
     #[test]
     fn bisected_ssor_is_thread_count_independent() {
         let (n, a, b, c) = strip_system();
@@ -964,8 +965,10 @@ pub(crate) mod tests {
             it1 = i1;
         }
         let (_, plain) = run(2, Preconditioner::BlockSsor(1.0));
+        // exact SSOR in the separator ordering: 24 iterations here, as many as plain SSOR in
+        // the natural one (dropping the coupling between the halves instead took 34)
         assert!(
-            it1 <= plain + plain / 2 + 2,
+            it1 <= plain + plain / 10 + 1,
             "bisected {it1} vs plain {plain}"
         );
     }

@@ -1,17 +1,28 @@
-//! Block SSOR-PCG on the two halves of a breadth-first bisection of the matrix graph, the two
-//! halves' sweeps running in parallel ([`crate::solve::Preconditioner::BlockSsorBisected`]).
+//! Block SSOR-PCG over a separator ordering of the matrix graph, the sweeps of its two halves
+//! running in parallel ([`crate::solve::Preconditioner::BlockSsorBisected`]).
 //!
 //! Plain block SSOR ([`crate::solve::Preconditioner::BlockSsor`]) is a chain of serial sweeps.
-//! Here the free rows are split into two halves with a small interface (the two ends of a
-//! breadth-first ordering from a pseudo-peripheral row, balanced by stored blocks: for a limb
-//! or a torso tube the interface is one cross-section). The preconditioner is block SSOR on
-//! each half, `P = (D̃ + L')·D̃⁻¹·(D̃ + U')`, `L'` the strictly lower blocks inside a half and
-//! `U' = L'ᵀ`; the blocks coupling the halves, `C = A − D − L' − U'`, stay in the operator.
-//! Eisenstat's trick then gives `Â·p = t + (D̃ + L')⁻¹·(p − (2 − ω)·D̃·t + C·t)`,
-//! `t = (D̃ + U')⁻¹·p`: per iteration one backward sweep per half, then one forward sweep per
-//! half that also applies the (few) coupling blocks to `t`, each pair running on two threads.
-//! Each half is swept in a fixed order and the two halves' sums are added in a fixed order,
-//! so the result is bit-identical whatever the rayon thread count.
+//! Here the free rows are split by a breadth-first ordering from a pseudo-peripheral row into
+//! two halves that share no block and the separator between them: the rows of the far side
+//! next to the near side (for a limb or a torso tube, one cross-section: 86 of 2,496 rows on
+//! the bench arm, 200 of 6,600 on the torso). The halves are balanced by stored blocks. The
+//! rows are ordered half 0, half 1, separator, each in its original order, a half ascending or
+//! descending so that it ends next to the separator (then a forward sweep carries each half's
+//! updates into the separator: torso bench 12.2 → 11.2 CG iterations per step), and the
+//! preconditioner is the whole block SSOR of that ordering, `P = (D̃ + L)·D̃⁻¹·(D̃ + U)`,
+//! `D̃ = D/ω`, `U = Lᵀ`. Eisenstat's trick gives `Â·p = t + (D̃ + L)⁻¹·(p − (2 − ω)·D̃·t)`,
+//! `t = (D̃ + U)⁻¹·p`: per iteration one backward sweep (the separator, then the two halves
+//! at once, which then read only the separator's finished rows) and one forward sweep (the
+//! two halves at once, then the separator, which reads both).
+//!
+//! Until session 14 the halves were split with no separator and the blocks coupling them
+//! were left out of `P` (block Jacobi between the halves): on the skin bench's arm and torso
+//! 32 % and 46 % more CG iterations per step than plain SSOR in the natural order. The
+//! separator costs a short serial sweep (about 3 % of the rows); the count is now 1 % and
+//! 11 % over plain SSOR's (docs/benchmarks.md, session 14).
+//!
+//! Each part is swept in a fixed order and the sums are added in a fixed order, so the
+//! result is bit-identical whatever the rayon thread count.
 
 use crate::prefetch::{Prefetch, ROWS_AHEAD};
 use crate::solve::{CgSettings, PatternKey, SolveError, SolveInfo, block_inverse};
@@ -29,12 +40,16 @@ const PAR_MIN_ROWS: usize = 1024;
 #[derive(Clone, Debug, Default)]
 struct Bisection {
     key: PatternKey,
-    /// Original row of each permuted free row: half 0 is `0..split`, half 1 `split..`, each
-    /// in ascending original order (the natural ordering's sweeps inside a half).
+    /// Original row of each permuted free row: half 0 is `0..split`, half 1 `split..sep`, the
+    /// separator `sep..`, each in original order (the natural ordering's sweeps inside a part),
+    /// a half ascending or descending to end next to the separator.
     row: Vec<u32>,
     split: usize,
-    /// Per permuted row: starts of its in-half lower, in-half upper and coupling blocks and
-    /// the end, into `slot` / `col`.
+    sep: usize,
+    /// Per permuted row, starts into `slot` / `col` of: for a half's row, its lower and upper
+    /// blocks in the half, its blocks into the separator, and the end; for a separator row,
+    /// its lower blocks (halves first), its upper blocks (in the separator), and the end
+    /// twice.
     seg: Vec<[u32; 4]>,
     /// Block index into `BlockMatrix::blocks`.
     slot: Vec<u32>,
@@ -91,6 +106,7 @@ impl Bisection {
         self.slot.clear();
         self.col.clear();
         self.split = 0;
+        self.sep = 0;
         let n = p.n();
         let Some(first) = (0..n).find(|&i| !constrained[i]) else {
             return;
@@ -101,57 +117,108 @@ impl Bisection {
         let order = bfs_order(p, constrained, start);
         let weight = |i: usize| neighbours(p, constrained, i).count() + 1;
         let total: usize = order.iter().map(|&i| weight(i)).sum();
-        let mut half = vec![1u8; n];
-        let mut acc = 0;
-        for &i in &order {
-            if 2 * acc >= total {
-                break;
+        // part 0: the first rows of the order, part 1 the rest but the separator (part 2): the
+        // rows of part 1 with a neighbour in part 0. Half 0 is sized so that the two halves
+        // balance once the separator is taken out of half 1.
+        let mut part = vec![1u8; n];
+        let mut sep_weight = 0;
+        for _ in 0..2 {
+            part.fill(1);
+            let mut acc = 0;
+            for &i in &order {
+                if 2 * acc + sep_weight >= total {
+                    break;
+                }
+                part[i] = 0;
+                acc += weight(i);
             }
-            half[i] = 0;
-            acc += weight(i);
+            sep_weight = 0;
+            for &i in &order {
+                if part[i] == 1 && neighbours(p, constrained, i).any(|j| part[j] == 0) {
+                    sep_weight += weight(i);
+                }
+            }
         }
-        for h in 0..2u8 {
+        for &i in &order {
+            if part[i] == 1 && neighbours(p, constrained, i).any(|j| part[j] == 0) {
+                part[i] = 2;
+            }
+        }
+        // each half in its rows' original order, ascending or descending: whichever ends at
+        // the separator (judged by which side of the separator's mean original index the
+        // half's lies), so that a forward sweep carries each half's updates into it
+        let mean = |h: u8| -> f64 {
+            let (sum, count) = (0..n)
+                .filter(|&i| !constrained[i] && part[i] == h)
+                .fold((0.0, 0usize), |(s, c), i| (s + i as f64, c + 1));
+            sum / count.max(1) as f64
+        };
+        let sep_mean = mean(2);
+        for h in 0..3u8 {
+            let start = self.row.len();
             self.row.extend(
                 (0..n)
-                    .filter(|&i| !constrained[i] && half[i] == h)
+                    .filter(|&i| !constrained[i] && part[i] == h)
                     .map(|i| i as u32),
             );
-            if h == 0 {
-                self.split = self.row.len();
+            if h < 2 && mean(h) > sep_mean {
+                self.row[start..].reverse();
+            }
+            match h {
+                0 => self.split = self.row.len(),
+                1 => self.sep = self.row.len(),
+                _ => {}
             }
         }
         let mut perm = vec![u32::MAX; n];
         for (pi, &i) in self.row.iter().enumerate() {
             perm[i as usize] = pi as u32;
         }
+        let sep = self.sep;
+        let mut run_blocks: Vec<(u32, u32)> = Vec::new();
         for (pi, &i) in self.row.iter().enumerate() {
             let i = i as usize;
             let (a, b) = p.row_range(i);
-            let mut seg = [self.slot.len() as u32; 4];
-            // 0: lower in the half, 1: upper in the half, 2: the other half
-            for part in 0..3 {
-                seg[part] = self.slot.len() as u32;
-                for k in a..b {
-                    let j = p.col(k) as usize;
+            // the runs of the row's blocks: for a half's row 0 lower, 1 upper (in the half), 2
+            // into the separator; for a separator row 0 lower in the halves, 1 lower in the
+            // separator, 2 upper (the nearest rows last in each direction of sweep)
+            let in_sep = pi >= sep;
+            let run = |pj: usize| -> usize {
+                match (in_sep, pj >= sep) {
+                    (false, false) => usize::from(pj > pi),
+                    (false, true) => 2,
+                    (true, false) => 0,
+                    (true, true) => 1 + usize::from(pj > pi),
+                }
+            };
+            // each run in ascending permuted column (a half swept in descending original order
+            // has its CSR row the other way round)
+            let mut start = [0u32; 3];
+            for (r, st) in start.iter_mut().enumerate() {
+                *st = self.slot.len() as u32;
+                run_blocks.clear();
+                for s in a..b {
+                    let j = p.col(s) as usize;
                     if j == i || constrained[j] {
                         continue;
                     }
-                    let pj = perm[j] as usize;
-                    let same_half = (pj < self.split) == (pi < self.split);
-                    let kind = if !same_half {
-                        2
-                    } else if pj < pi {
-                        0
-                    } else {
-                        1
-                    };
-                    if kind == part {
-                        self.slot.push(k as u32);
-                        self.col.push(pj as u32);
+                    let pj = perm[j];
+                    if run(pj as usize) == r {
+                        run_blocks.push((pj, s as u32));
                     }
                 }
+                run_blocks.sort_unstable();
+                for &(pj, s) in &run_blocks {
+                    self.slot.push(s);
+                    self.col.push(pj);
+                }
             }
-            seg[3] = self.slot.len() as u32;
+            let end = self.slot.len() as u32;
+            let seg = if in_sep {
+                [start[0], start[2], end, end]
+            } else {
+                [start[0], start[1], start[2], end]
+            };
             self.seg.push(seg);
         }
     }
@@ -214,8 +281,8 @@ impl SweepBlocks for Slotted<'_> {
             f(self.blocks[s as usize], c as usize);
         }
     }
-    /// A segment's slots ascend inside one CSR row, so its blocks lie between its first and
-    /// last slot's.
+    /// A segment's slots lie inside one CSR row, ascending or descending (see
+    /// `Bisection::update`), so its blocks lie between its first and last slot's.
     #[inline(always)]
     fn prefetch(&self, pf: Prefetch, lo: usize, hi: usize) {
         if hi > lo {
@@ -262,11 +329,13 @@ fn widen(m: &Mat3) -> DMat3 {
     )
 }
 
-/// The read-only data of one half's sweeps.
+/// The read-only data of one part's sweeps (a half, or the separator).
 #[derive(Clone, Copy)]
 struct Half<'a, B> {
-    /// First permuted row of the half.
+    /// First permuted row of the part.
     off: usize,
+    /// First permuted row of the separator.
+    sep: usize,
     seg: &'a [[u32; 4]],
     col: &'a [u32],
     blocks: B,
@@ -276,8 +345,9 @@ struct Half<'a, B> {
 }
 
 impl<B: SweepBlocks> Half<'_, B> {
-    /// `(D̃ + L')·y = rhs` on this half for two right-hand sides at once (`rhs`, `y` the
-    /// half's rows; each block loaded once, the same values as two separate sweeps).
+    /// `(D̃ + L)·y = rhs` on a half's rows for two right-hand sides at once (`rhs`, `y` the
+    /// half's rows; each block loaded once, the same values as two separate sweeps). A half's
+    /// lower blocks all lie in the half.
     fn lower2(&self, rhs: [&[DVec3]; 2], y: [&mut [DVec3]; 2]) {
         let [ra, rb] = rhs;
         let [ya, yb] = y;
@@ -301,16 +371,44 @@ impl<B: SweepBlocks> Half<'_, B> {
         }
     }
 
-    /// `(D̃ + U')·t = c` on this half, first setting `c ← z + β·c` when `beta` is given (the
-    /// previous iteration's direction update, fused).
+    /// [`Half::lower2`] on the separator's rows, after both halves: `rhs` and `y` are whole
+    /// permuted vectors (a separator row's lower blocks reach into both halves).
+    fn lower2_separator(&self, rhs: [&[DVec3]; 2], y: [&mut [DVec3]; 2]) {
+        let [ra, rb] = rhs;
+        let [ya, yb] = y;
+        for q in self.sep..ya.len() {
+            let s = self.seg[q];
+            let (mut a, mut b) = (ra[q], rb[q]);
+            self.blocks
+                .each(s[0] as usize, s[1] as usize, self.col, |m, c| {
+                    a -= m * ya[c];
+                    b -= m * yb[c];
+                });
+            let pinv = self.pinv[q];
+            ya[q] = pinv * a;
+            yb[q] = pinv * b;
+        }
+    }
+
+    /// `(D̃ + U)·t = c` on this part, first setting `c ← z + β·c` when `beta` is given (the
+    /// previous iteration's direction update, fused). `t` and `c` are the part's rows;
+    /// `ts` is the separator's `t`, already swept (empty when the part is the separator).
     ///
-    /// A row subtracts its blocks from the farthest column down to the nearest: the nearest
-    /// is usually the row swept just before, whose `t` is the last to be ready, so the chain
-    /// from row to row runs through one block product instead of the whole row's sum (the
-    /// forward sweeps' ascending columns already end at their nearest). Measured: the torso's
-    /// solve median 8.71–8.85 → 8.38–8.43 ms (docs/benchmarks.md, session 12).
-    fn upper(&self, c: &mut [DVec3], z: &[DVec3], beta: Option<f64>, t: &mut [DVec3]) {
-        let off = self.off;
+    /// A row subtracts its blocks from the farthest column down to the nearest (the
+    /// separator's first): the nearest is usually the row swept just before, whose `t` is the
+    /// last to be ready, so the chain from row to row runs through one block product instead
+    /// of the whole row's sum (the forward sweeps' ascending columns already end at their
+    /// nearest). Measured: the torso's solve median 8.71–8.85 → 8.38–8.43 ms
+    /// (docs/benchmarks.md, session 12).
+    fn upper(
+        &self,
+        c: &mut [DVec3],
+        z: &[DVec3],
+        beta: Option<f64>,
+        t: &mut [DVec3],
+        ts: &[DVec3],
+    ) {
+        let (off, sep) = (self.off, self.sep);
         for o in (0..t.len()).rev() {
             if let Some(beta) = beta {
                 c[o] = z[o] + beta * c[o];
@@ -319,9 +417,15 @@ impl<B: SweepBlocks> Half<'_, B> {
                 let ahead = self.seg[off + o - ROWS_AHEAD];
                 self.blocks
                     .prefetch(self.pf, ahead[1] as usize, ahead[2] as usize);
+                self.blocks
+                    .prefetch(self.pf, ahead[2] as usize, ahead[3] as usize);
             }
             let s = self.seg[off + o];
             let mut acc = c[o];
+            self.blocks
+                .each_rev(s[2] as usize, s[3] as usize, self.col, |m, c| {
+                    acc -= m * ts[c - sep];
+                });
             self.blocks
                 .each_rev(s[1] as usize, s[2] as usize, self.col, |m, c| {
                     acc -= m * t[c - off];
@@ -542,19 +646,37 @@ impl RoundContext<'_> {
     ) -> Result<Round, SolveError> {
         let (bis, dg, large) = (self.bis, self.dg, self.large);
         let nf = bis.row.len();
-        let split = bis.split;
+        let (split, sep) = (bis.split, bis.sep);
         let w2 = 2.0 - self.omega;
-        let halves = [0, split].map(|off| Half {
+        let parts = [0, split, sep].map(|off| Half {
             off,
+            sep,
             seg: &bis.seg,
             col: &bis.col,
             blocks,
             pinv: self.pinv,
             pf: Prefetch::new(),
         });
+        // t = (D̃ + U)⁻¹ c (after c ← z + β c when `beta` is given): the separator first,
+        // then the two halves at once
+        let backward = |c: &mut [DVec3], z: &[DVec3], beta: Option<f64>, t: &mut [DVec3]| {
+            let (c01, cs) = c.split_at_mut(sep);
+            let (z01, zs) = z.split_at(sep);
+            let (t01, ts) = t.split_at_mut(sep);
+            parts[2].upper(cs, zs, beta, ts, &[]);
+            let ts = &*ts;
+            let (c0, c1) = c01.split_at_mut(split);
+            let (z0, z1) = z01.split_at(split);
+            let (t0, t1) = t01.split_at_mut(split);
+            both(
+                large,
+                || parts[0].upper(c0, z0, beta, t0, ts),
+                || parts[1].upper(c1, z1, beta, t1, ts),
+            );
+        };
         let energy = |y: &[DVec3]| -> f64 { (0..nf).map(|q| y[q].dot(dg[q] * y[q])).sum() };
-        // δ0 = (Sb)ᵀ P⁻¹ (Sb) = b̂ᵀ D̃ b̂, b̂ = (D̃ + L')⁻¹ Sb (into `u`, free until the loop),
-        // and r̂ = (D̃ + L')⁻¹ S(b − A·dv), in one pair of sweeps; ĉ = D̃ r̂, x̂ = 0
+        // δ0 = (Sb)ᵀ P⁻¹ (Sb) = b̂ᵀ D̃ b̂, b̂ = (D̃ + L)⁻¹ Sb (into `u`, free until the loop),
+        // and r̂ = (D̃ + L)⁻¹ S(b − A·dv), in one pair of sweeps; ĉ = D̃ r̂, x̂ = 0
         v.x.clear();
         v.x.resize(nf, DVec3::ZERO);
         for (q, &i) in bis.row.iter().enumerate() {
@@ -562,15 +684,16 @@ impl RoundContext<'_> {
             v.c[q] = self.b[i as usize] - v.product[i as usize];
         }
         {
-            let (b0, b1) = v.rhs.split_at(split);
-            let (c0, c1) = v.c.split_at(split);
-            let (u0, u1) = v.u.split_at_mut(split);
-            let (r0, r1) = v.r.split_at_mut(split);
+            let (b0, b1) = v.rhs[..sep].split_at(split);
+            let (c0, c1) = v.c[..sep].split_at(split);
+            let (u0, u1) = v.u[..sep].split_at_mut(split);
+            let (r0, r1) = v.r[..sep].split_at_mut(split);
             both(
                 large,
-                || halves[0].lower2([b0, c0], [u0, r0]),
-                || halves[1].lower2([b1, c1], [u1, r1]),
+                || parts[0].lower2([b0, c0], [u0, r0]),
+                || parts[1].lower2([b1, c1], [u1, r1]),
             );
+            parts[2].lower2_separator([&v.rhs, &v.c], [&mut v.u, &mut v.r]);
         }
         let (delta0, stop) = match norm {
             Some(n) => n,
@@ -599,23 +722,14 @@ impl RoundContext<'_> {
         let mut beta = None;
         let mut it = 0;
         while delta > stop && it < max_iterations {
-            // t = (D̃ + U')⁻¹ ĉ (after ĉ ← z + β ĉ)
-            {
-                let (c0, c1) = c.split_at_mut(split);
-                let (z0, z1) = z.split_at(split);
-                let (t0, t1) = t.split_at_mut(split);
-                both(
-                    large,
-                    || halves[0].upper(c0, z0, beta, t0),
-                    || halves[1].upper(c1, z1, beta, t1),
-                );
-            }
-            // u = (D̃ + L')⁻¹ (ĉ − (2 − ω) D̃ t + C t); q̂ = t + u; ĉᵀq̂
+            backward(c, z, beta, t);
+            // u = (D̃ + L)⁻¹ (ĉ − (2 − ω) D̃ t): the two halves at once, then the separator;
+            // q̂ = t + u; ĉᵀq̂
             let cq = {
                 let (tt, cc) = (&*t, &*c);
-                let (u0, u1) = u.split_at_mut(split);
+                let (u0, u1) = u[..sep].split_at_mut(split);
                 let sweep = |h: usize, us: &mut [DVec3]| -> f64 {
-                    let hf = halves[h];
+                    let hf = parts[h];
                     let mut cq = 0.0;
                     let off = hf.off;
                     for o in 0..us.len() {
@@ -624,15 +738,9 @@ impl RoundContext<'_> {
                             let ahead = hf.seg[q + ROWS_AHEAD];
                             hf.blocks
                                 .prefetch(hf.pf, ahead[0] as usize, ahead[1] as usize);
-                            hf.blocks
-                                .prefetch(hf.pf, ahead[2] as usize, ahead[3] as usize);
                         }
                         let s = hf.seg[q];
                         let mut acc = cc[q] - w2 * (dg[q] * tt[q]);
-                        hf.blocks
-                            .each(s[2] as usize, s[3] as usize, hf.col, |m, c| {
-                                acc += m * tt[c];
-                            });
                         hf.blocks
                             .each(s[0] as usize, s[1] as usize, hf.col, |m, c| {
                                 acc -= m * us[c - off];
@@ -643,7 +751,19 @@ impl RoundContext<'_> {
                     cq
                 };
                 let (a0, a1) = both(large, || sweep(0, u0), || sweep(1, u1));
-                a0 + a1
+                let sp = parts[2];
+                let mut a2 = 0.0;
+                for q in sep..nf {
+                    let s = sp.seg[q];
+                    let mut acc = cc[q] - w2 * (dg[q] * tt[q]);
+                    sp.blocks
+                        .each(s[0] as usize, s[1] as usize, sp.col, |m, c| {
+                            acc -= m * u[c];
+                        });
+                    u[q] = sp.pinv[q] * acc;
+                    a2 += cc[q].dot(tt[q] + u[q]);
+                }
+                a0 + a1 + a2
             };
             if cq <= 0.0 || !cq.is_finite() {
                 if !cq.is_finite() {
@@ -683,15 +803,8 @@ impl RoundContext<'_> {
             return Err(SolveError::NonFinite);
         }
         if it > 0 {
-            // e = (D̃ + U')⁻¹ x̂
-            let (x0, x1) = x.split_at_mut(split);
-            let (t0, t1) = t.split_at_mut(split);
-            let (z0, z1) = z.split_at(split);
-            both(
-                large,
-                || halves[0].upper(x0, z0, None, t0),
-                || halves[1].upper(x1, z1, None, t1),
-            );
+            // e = (D̃ + U)⁻¹ x̂
+            backward(x, z, None, t);
             for (q, &i) in bis.row.iter().enumerate() {
                 dv[i as usize] += t[q];
             }
@@ -709,35 +822,93 @@ impl RoundContext<'_> {
 mod tests {
     use super::*;
 
-    /// A path graph 0–1–…–9: the bisection is the two ends, balanced, and every row's blocks
-    /// are split into lower / upper in its half and the one coupling block at the cut.
+    /// The segments of every row hold each of its free off-diagonal blocks once, in the
+    /// runs `Bisection::seg` describes, and no block couples the two halves.
+    fn check_segments(b: &Bisection, p: &BlockPattern, constrained: &[bool]) {
+        let (split, sep) = (b.split, b.sep);
+        let half = |q: usize| usize::from(q >= split);
+        for (pi, s) in b.seg.iter().enumerate() {
+            let i = b.row[pi] as usize;
+            let free = (0..p.n())
+                .filter(|&j| j != i && !constrained[j] && p.slot(i as u32, j as u32).is_some())
+                .count();
+            assert_eq!((s[3] - s[0]) as usize, free, "row {i}");
+            assert!(s[0] <= s[1] && s[1] <= s[2] && s[2] <= s[3]);
+            for q in s[0] as usize..s[3] as usize {
+                assert_eq!(p.col(b.slot[q] as usize), b.row[b.col[q] as usize]);
+            }
+            // each run ascends in permuted column
+            for q in s[0] as usize + 1..s[3] as usize {
+                let run_start = s.contains(&(q as u32));
+                assert!(run_start || b.col[q - 1] < b.col[q], "row {i}");
+            }
+            let cols =
+                |lo: u32, hi: u32| b.col[lo as usize..hi as usize].iter().map(|&c| c as usize);
+            if pi < sep {
+                assert!(cols(s[0], s[1]).all(|c| c < pi && half(c) == half(pi)));
+                assert!(cols(s[1], s[2]).all(|c| c > pi && c < sep && half(c) == half(pi)));
+                assert!(cols(s[2], s[3]).all(|c| c >= sep));
+            } else {
+                assert!(cols(s[0], s[1]).all(|c| c < pi));
+                assert!(cols(s[1], s[2]).all(|c| c > pi));
+                assert_eq!(s[2], s[3]);
+            }
+        }
+    }
+
+    /// A path graph 0–1–…–9, bisected from the end 9: half 0 is 5–9, the separator the one
+    /// row of the other side next to it (4), half 1 the rest, both halves ordered towards
+    /// the separator.
     #[test]
-    fn bisection_of_a_path_has_one_coupling() {
+    fn bisection_of_a_path_has_a_one_row_separator() {
         let n = 10;
         let pairs: Vec<(u32, u32)> = (0..n as u32 - 1).map(|i| (i, i + 1)).collect();
         let p = Arc::new(BlockPattern::symmetric(n, pairs));
         let mut b = Bisection::default();
         b.update(&p, &[false; 10]);
-        assert_eq!(b.row.len(), 10);
-        assert_eq!(b.split, 5);
-        let couplings: usize = b.seg.iter().map(|s| (s[3] - s[2]) as usize).sum();
-        assert_eq!(
-            couplings, 2,
-            "one edge across the cut, seen from both sides"
-        );
-        for (pi, s) in b.seg.iter().enumerate() {
-            for q in s[0] as usize..s[1] as usize {
-                assert!((b.col[q] as usize) < pi);
-            }
-            for q in s[1] as usize..s[2] as usize {
-                assert!((b.col[q] as usize) > pi);
-            }
-        }
+        // half 0 runs towards the separator: down from 9
+        assert_eq!(b.row, [9, 8, 7, 6, 5, 0, 1, 2, 3, 4]);
+        assert_eq!((b.split, b.sep), (5, 9));
+        check_segments(&b, &p, &[false; 10]);
         // a constrained row is left out
         let mut mask = [false; 10];
         mask[3] = true;
         b.update(&p, &mask);
         assert_eq!(b.row.len(), 9);
         assert!(!b.row.contains(&3));
+        check_segments(&b, &p, &mask);
+    }
+
+    /// A 12 × 12 grid with diagonals (like a triangulated sheet): the separator is one line
+    /// of the grid, small against the halves, which balance.
+    #[test]
+    fn bisection_of_a_grid_has_a_small_separator() {
+        let w = 12u32;
+        let id = |x: u32, y: u32| y * w + x;
+        let mut pairs = Vec::new();
+        for y in 0..w {
+            for x in 0..w {
+                if x + 1 < w {
+                    pairs.push((id(x, y), id(x + 1, y)));
+                }
+                if y + 1 < w {
+                    pairs.push((id(x, y), id(x, y + 1)));
+                }
+                if x + 1 < w && y + 1 < w {
+                    pairs.push((id(x, y), id(x + 1, y + 1)));
+                }
+            }
+        }
+        let n = (w * w) as usize;
+        let p = Arc::new(BlockPattern::symmetric(n, pairs));
+        let mut constrained = vec![false; n];
+        constrained[0] = true;
+        let mut b = Bisection::default();
+        b.update(&p, &constrained);
+        assert_eq!(b.row.len(), n - 1);
+        let (h0, h1, s) = (b.split, b.sep - b.split, b.row.len() - b.sep);
+        assert!(s > 0 && s <= 2 * w as usize, "separator {s}");
+        assert!(h0.abs_diff(h1) <= w as usize, "halves {h0} / {h1}");
+        check_segments(&b, &p, &constrained);
     }
 }
