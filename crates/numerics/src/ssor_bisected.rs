@@ -676,7 +676,10 @@ impl RoundContext<'_> {
         };
         let energy = |y: &[DVec3]| -> f64 { (0..nf).map(|q| y[q].dot(dg[q] * y[q])).sum() };
         // δ0 = (Sb)ᵀ P⁻¹ (Sb) = b̂ᵀ D̃ b̂, b̂ = (D̃ + L)⁻¹ Sb (into `u`, free until the loop),
-        // and r̂ = (D̃ + L)⁻¹ S(b − A·dv), in one pair of sweeps; ĉ = D̃ r̂, x̂ = 0
+        // and r̂ = (D̃ + L)⁻¹ S(b − A·dv), in one pair of sweeps; ĉ = D̃ r̂. CG runs on
+        // ŷ = (D̃ + U)·e for the correction e of `dv`, but `x` accumulates e itself: ŷ moves
+        // by α·ĉ, so e moves by α·(D̃ + U)⁻¹ĉ = α·t, which the iteration's backward sweep has
+        // just computed (no closing sweep)
         v.x.clear();
         v.x.resize(nf, DVec3::ZERO);
         for (q, &i) in bis.row.iter().enumerate() {
@@ -774,7 +777,7 @@ impl RoundContext<'_> {
             let alpha = delta / cq;
             let old = delta;
             delta = {
-                let (tt, uu, cc) = (&*t, &*u, &*c);
+                let (tt, uu) = (&*t, &*u);
                 let (x0, x1) = x.split_at_mut(split);
                 let (r0, r1) = r.split_at_mut(split);
                 let (z0, z1) = z.split_at_mut(split);
@@ -782,7 +785,7 @@ impl RoundContext<'_> {
                     let mut d = 0.0;
                     for o in 0..xs.len() {
                         let q = off + o;
-                        xs[o] += alpha * cc[q];
+                        xs[o] += alpha * tt[q];
                         rs[o] -= alpha * (tt[q] + uu[q]);
                         zs[o] = dg[q] * rs[o];
                         d += rs[o].dot(zs[o]);
@@ -803,10 +806,8 @@ impl RoundContext<'_> {
             return Err(SolveError::NonFinite);
         }
         if it > 0 {
-            // e = (D̃ + U)⁻¹ x̂
-            backward(x, z, None, t);
             for (q, &i) in bis.row.iter().enumerate() {
-                dv[i as usize] += t[q];
+                dv[i as usize] += x[q];
             }
         }
         Ok(Round {
