@@ -30,6 +30,7 @@ use crate::sparse::{BlockMatrix, BlockPattern};
 use glam::{DMat3, DVec3, Mat3};
 use std::collections::VecDeque;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 /// Below this many free rows the two halves run one after the other on the calling thread
 /// (same result).
@@ -46,11 +47,16 @@ struct Bisection {
     row: Vec<u32>,
     split: usize,
     sep: usize,
-    /// Per permuted row, starts into `slot` / `col` of: for a half's row, its lower and upper
-    /// blocks in the half, its blocks into the separator, and the end; for a separator row,
-    /// its lower blocks (halves first), its upper blocks (in the separator), and the end
-    /// twice.
-    seg: Vec<[u32; 4]>,
+    /// Per permuted row, starts into `slot` / `col` of its runs of blocks and the end: for a
+    /// half's row its lower and upper blocks in the half, its blocks into the separator, and
+    /// the end twice; for a separator row its lower blocks in half 0, in half 1 and in the
+    /// separator, its upper blocks (in the separator), and the end. Each run ascends in
+    /// permuted column.
+    seg: Vec<[u32; 5]>,
+    /// The rows of half 0 that separator rows read (ascending): a separator row's blocks in
+    /// half 0 have their index in this list as `col`, so the thread that sweeps half 0 can
+    /// hand over just these rows' values to the one that sweeps the separator.
+    half0_boundary: Vec<u32>,
     /// Block index into `BlockMatrix::blocks`.
     slot: Vec<u32>,
     /// Permuted column.
@@ -103,6 +109,7 @@ impl Bisection {
         }
         self.row.clear();
         self.seg.clear();
+        self.half0_boundary.clear();
         self.slot.clear();
         self.col.clear();
         self.split = 0;
@@ -174,26 +181,24 @@ impl Bisection {
         for (pi, &i) in self.row.iter().enumerate() {
             perm[i as usize] = pi as u32;
         }
-        let sep = self.sep;
+        let (split, sep) = (self.split, self.sep);
         let mut run_blocks: Vec<(u32, u32)> = Vec::new();
         for (pi, &i) in self.row.iter().enumerate() {
             let i = i as usize;
             let (a, b) = p.row_range(i);
-            // the runs of the row's blocks: for a half's row 0 lower, 1 upper (in the half), 2
-            // into the separator; for a separator row 0 lower in the halves, 1 lower in the
-            // separator, 2 upper (the nearest rows last in each direction of sweep)
+            // the runs of the row's blocks (see `Bisection::seg`)
             let in_sep = pi >= sep;
             let run = |pj: usize| -> usize {
                 match (in_sep, pj >= sep) {
                     (false, false) => usize::from(pj > pi),
                     (false, true) => 2,
-                    (true, false) => 0,
-                    (true, true) => 1 + usize::from(pj > pi),
+                    (true, false) => usize::from(pj >= split),
+                    (true, true) => 2 + usize::from(pj > pi),
                 }
             };
             // each run in ascending permuted column (a half swept in descending original order
             // has its CSR row the other way round)
-            let mut start = [0u32; 3];
+            let mut start = [0u32; 4];
             for (r, st) in start.iter_mut().enumerate() {
                 *st = self.slot.len() as u32;
                 run_blocks.clear();
@@ -215,11 +220,30 @@ impl Bisection {
             }
             let end = self.slot.len() as u32;
             let seg = if in_sep {
-                [start[0], start[2], end, end]
+                [start[0], start[1], start[2], start[3], end]
             } else {
-                [start[0], start[1], start[2], end]
+                [start[0], start[1], start[2], end, end]
             };
             self.seg.push(seg);
+        }
+        let mut boundary_index = vec![u32::MAX; split];
+        for q in sep..self.row.len() {
+            let [h0, h1, ..] = self.seg[q];
+            for c in &self.col[h0 as usize..h1 as usize] {
+                boundary_index[*c as usize] = 0;
+            }
+        }
+        for (pj, k) in boundary_index.iter_mut().enumerate() {
+            if *k == 0 {
+                *k = self.half0_boundary.len() as u32;
+                self.half0_boundary.push(pj as u32);
+            }
+        }
+        for q in sep..self.row.len() {
+            let [h0, h1, ..] = self.seg[q];
+            for c in &mut self.col[h0 as usize..h1 as usize] {
+                *c = boundary_index[*c as usize];
+            }
         }
     }
 }
@@ -234,6 +258,11 @@ pub(crate) struct BisectedWorkspace {
     dg: Vec<DMat3>,
     /// The off-diagonal free blocks in sweep order, rounded to `f32` (mixed precision only).
     packed: Vec<Mat3>,
+    /// The separator's `t`, handed from the thread that sweeps it to the other half's.
+    hand_t: Handoff,
+    /// Half 0's `u` on `Bisection::half0_boundary`, handed to the thread that sweeps the
+    /// separator after half 1.
+    hand_u: Handoff,
 }
 
 /// The vectors one CG round writes.
@@ -336,7 +365,7 @@ struct Half<'a, B> {
     off: usize,
     /// First permuted row of the separator.
     sep: usize,
-    seg: &'a [[u32; 4]],
+    seg: &'a [[u32; 5]],
     col: &'a [u32],
     blocks: B,
     pinv: &'a [DMat3],
@@ -372,8 +401,9 @@ impl<B: SweepBlocks> Half<'_, B> {
     }
 
     /// [`Half::lower2`] on the separator's rows, after both halves: `rhs` and `y` are whole
-    /// permuted vectors (a separator row's lower blocks reach into both halves).
-    fn lower2_separator(&self, rhs: [&[DVec3]; 2], y: [&mut [DVec3]; 2]) {
+    /// permuted vectors (a separator row's lower blocks reach into both halves; those in half
+    /// 0 name their row through `half0_boundary`).
+    fn lower2_separator(&self, half0_boundary: &[u32], rhs: [&[DVec3]; 2], y: [&mut [DVec3]; 2]) {
         let [ra, rb] = rhs;
         let [ya, yb] = y;
         for q in self.sep..ya.len() {
@@ -381,6 +411,12 @@ impl<B: SweepBlocks> Half<'_, B> {
             let (mut a, mut b) = (ra[q], rb[q]);
             self.blocks
                 .each(s[0] as usize, s[1] as usize, self.col, |m, c| {
+                    let c = half0_boundary[c] as usize;
+                    a -= m * ya[c];
+                    b -= m * yb[c];
+                });
+            self.blocks
+                .each(s[1] as usize, s[3] as usize, self.col, |m, c| {
                     a -= m * ya[c];
                     b -= m * yb[c];
                 });
@@ -390,9 +426,9 @@ impl<B: SweepBlocks> Half<'_, B> {
         }
     }
 
-    /// `(D̃ + U)·t = c` on this part, first setting `c ← z + β·c` when `beta` is given (the
-    /// previous iteration's direction update, fused). `t` and `c` are the part's rows;
-    /// `ts` is the separator's `t`, already swept (empty when the part is the separator).
+    /// `(D̃ + U)·t = c` on a half's rows, first setting `c ← z + β·c` when `beta` is given
+    /// (the previous iteration's direction update, fused). `t` and `c` are the half's rows;
+    /// `ts(k)` is the separator's `t` at its row `k`, already swept.
     ///
     /// A row subtracts its blocks from the farthest column down to the nearest (the
     /// separator's first): the nearest is usually the row swept just before, whose `t` is the
@@ -406,7 +442,7 @@ impl<B: SweepBlocks> Half<'_, B> {
         z: &[DVec3],
         beta: Option<f64>,
         t: &mut [DVec3],
-        ts: &[DVec3],
+        ts: impl Fn(usize) -> DVec3,
     ) {
         let (off, sep) = (self.off, self.sep);
         for o in (0..t.len()).rev() {
@@ -424,7 +460,7 @@ impl<B: SweepBlocks> Half<'_, B> {
             let mut acc = c[o];
             self.blocks
                 .each_rev(s[2] as usize, s[3] as usize, self.col, |m, c| {
-                    acc -= m * ts[c - sep];
+                    acc -= m * ts(c - sep);
                 });
             self.blocks
                 .each_rev(s[1] as usize, s[2] as usize, self.col, |m, c| {
@@ -432,6 +468,96 @@ impl<B: SweepBlocks> Half<'_, B> {
                 });
             t[o] = self.pinv[off + o] * acc;
         }
+    }
+
+    /// [`Half::upper`] on the separator's rows (`c`, `z`, `t` the separator's), whose upper
+    /// blocks all lie in the separator: the first part of a backward sweep.
+    fn upper_separator(&self, c: &mut [DVec3], z: &[DVec3], beta: Option<f64>, t: &mut [DVec3]) {
+        let sep = self.sep;
+        for o in (0..t.len()).rev() {
+            if let Some(beta) = beta {
+                c[o] = z[o] + beta * c[o];
+            }
+            let s = self.seg[sep + o];
+            let mut acc = c[o];
+            self.blocks
+                .each_rev(s[3] as usize, s[4] as usize, self.col, |m, c| {
+                    acc -= m * t[c - sep];
+                });
+            t[o] = self.pinv[sep + o] * acc;
+        }
+    }
+}
+
+/// Values one thread hands the other in the middle of a sweep (the few rows of its part that
+/// the other's rows read), as the bits of their coordinates, with a flag: the writer stores
+/// the values and then opens the flag (release), the reader waits for it (acquire) and
+/// loads them. Only the reader of a `rayon::join`'s second closure waits, and only on its
+/// first: that one runs first on the calling thread, and the second either runs after it
+/// there or beside it on another thread, so the wait always ends. The values are the same
+/// bits whichever thread computes them.
+#[derive(Debug, Default)]
+struct Handoff {
+    bits: Vec<AtomicU64>,
+    ready: AtomicBool,
+}
+
+/// See [`Handoff::open_on_drop`].
+struct OpenOnDrop<'a>(&'a Handoff);
+
+impl Drop for OpenOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.open();
+    }
+}
+
+impl Clone for Handoff {
+    /// A fresh, closed hand-off of the same size (the values are scratch).
+    fn clone(&self) -> Self {
+        let mut h = Self::default();
+        h.resize(self.bits.len() / 3);
+        h
+    }
+}
+
+impl Handoff {
+    fn resize(&mut self, rows: usize) {
+        self.bits.resize_with(3 * rows, || AtomicU64::new(0));
+    }
+
+    fn close(&self) {
+        self.ready.store(false, Ordering::Relaxed);
+    }
+
+    fn put(&self, k: usize, v: DVec3) {
+        for (a, x) in self.bits[3 * k..3 * k + 3].iter().zip(v.to_array()) {
+            a.store(x.to_bits(), Ordering::Relaxed);
+        }
+    }
+
+    fn open(&self) {
+        self.ready.store(true, Ordering::Release);
+    }
+
+    /// Opens the flag when dropped, so that a writer that panics before [`Handoff::open`]
+    /// does not leave its reader waiting (the join then ends and passes the panic on).
+    fn open_on_drop(&self) -> OpenOnDrop<'_> {
+        OpenOnDrop(self)
+    }
+
+    fn wait(&self) {
+        while !self.ready.load(Ordering::Acquire) {
+            std::hint::spin_loop();
+        }
+    }
+
+    fn get(&self, k: usize) -> DVec3 {
+        let b = &self.bits[3 * k..3 * k + 3];
+        DVec3::new(
+            f64::from_bits(b[0].load(Ordering::Relaxed)),
+            f64::from_bits(b[1].load(Ordering::Relaxed)),
+            f64::from_bits(b[2].load(Ordering::Relaxed)),
+        )
     }
 }
 
@@ -508,6 +634,8 @@ fn solve_in_pool(
     ws.bis.update(&a.pattern, constrained);
     let nf = ws.bis.row.len();
     let split = ws.bis.split;
+    ws.hand_t.resize(nf - ws.bis.sep);
+    ws.hand_u.resize(ws.bis.half0_boundary.len());
     let v = &mut ws.v;
     // every vector but `x` is written before it is read
     for v in [&mut v.rhs, &mut v.r, &mut v.c, &mut v.t, &mut v.u, &mut v.z] {
@@ -543,6 +671,8 @@ fn solve_in_pool(
         bis: &ws.bis,
         pinv: &ws.pinv,
         dg: &ws.dg,
+        hand_t: &ws.hand_t,
+        hand_u: &ws.hand_u,
         large,
     };
     let slotted = Slotted {
@@ -629,6 +759,8 @@ struct RoundContext<'a> {
     bis: &'a Bisection,
     pinv: &'a [DMat3],
     dg: &'a [DMat3],
+    hand_t: &'a Handoff,
+    hand_u: &'a Handoff,
     large: bool,
 }
 
@@ -658,20 +790,32 @@ impl RoundContext<'_> {
             pf: Prefetch::new(),
         });
         // t = (D̃ + U)⁻¹ c (after c ← z + β c when `beta` is given): the separator first,
-        // then the two halves at once
+        // then the two halves at once. The calling thread sweeps the separator, hands its `t`
+        // over and goes on with half 0; half 1 waits for the hand-off.
+        let (hand_t, hand_u) = (self.hand_t, self.hand_u);
         let backward = |c: &mut [DVec3], z: &[DVec3], beta: Option<f64>, t: &mut [DVec3]| {
             let (c01, cs) = c.split_at_mut(sep);
             let (z01, zs) = z.split_at(sep);
             let (t01, ts) = t.split_at_mut(sep);
-            parts[2].upper(cs, zs, beta, ts, &[]);
-            let ts = &*ts;
             let (c0, c1) = c01.split_at_mut(split);
             let (z0, z1) = z01.split_at(split);
             let (t0, t1) = t01.split_at_mut(split);
+            hand_t.close();
             both(
                 large,
-                || parts[0].upper(c0, z0, beta, t0, ts),
-                || parts[1].upper(c1, z1, beta, t1, ts),
+                || {
+                    let _opened = hand_t.open_on_drop();
+                    parts[2].upper_separator(cs, zs, beta, ts);
+                    for (k, &v) in ts.iter().enumerate() {
+                        hand_t.put(k, v);
+                    }
+                    hand_t.open();
+                    parts[0].upper(c0, z0, beta, t0, |k| ts[k]);
+                },
+                || {
+                    hand_t.wait();
+                    parts[1].upper(c1, z1, beta, t1, |k| hand_t.get(k));
+                },
             );
         };
         let energy = |y: &[DVec3]| -> f64 { (0..nf).map(|q| y[q].dot(dg[q] * y[q])).sum() };
@@ -696,7 +840,7 @@ impl RoundContext<'_> {
                 || parts[0].lower2([b0, c0], [u0, r0]),
                 || parts[1].lower2([b1, c1], [u1, r1]),
             );
-            parts[2].lower2_separator([&v.rhs, &v.c], [&mut v.u, &mut v.r]);
+            parts[2].lower2_separator(&bis.half0_boundary, [&v.rhs, &v.c], [&mut v.u, &mut v.r]);
         }
         let (delta0, stop) = match norm {
             Some(n) => n,
@@ -726,11 +870,13 @@ impl RoundContext<'_> {
         let mut it = 0;
         while delta > stop && it < max_iterations {
             backward(c, z, beta, t);
-            // u = (D̃ + L)⁻¹ (ĉ − (2 − ω) D̃ t): the two halves at once, then the separator;
+            // u = (D̃ + L)⁻¹ (ĉ − (2 − ω) D̃ t): the two halves at once, then the separator
+            // (on the thread of half 1, once half 0 has handed over its rows next to it);
             // q̂ = t + u; ĉᵀq̂
             let cq = {
                 let (tt, cc) = (&*t, &*c);
-                let (u0, u1) = u[..sep].split_at_mut(split);
+                let (u01, us) = u.split_at_mut(sep);
+                let (u0, u1) = u01.split_at_mut(split);
                 let sweep = |h: usize, us: &mut [DVec3]| -> f64 {
                     let hf = parts[h];
                     let mut cq = 0.0;
@@ -753,19 +899,47 @@ impl RoundContext<'_> {
                     }
                     cq
                 };
-                let (a0, a1) = both(large, || sweep(0, u0), || sweep(1, u1));
-                let sp = parts[2];
-                let mut a2 = 0.0;
-                for q in sep..nf {
-                    let s = sp.seg[q];
-                    let mut acc = cc[q] - w2 * (dg[q] * tt[q]);
-                    sp.blocks
-                        .each(s[0] as usize, s[1] as usize, sp.col, |m, c| {
-                            acc -= m * u[c];
-                        });
-                    u[q] = sp.pinv[q] * acc;
-                    a2 += cc[q].dot(tt[q] + u[q]);
-                }
+                let separator = |u1: &[DVec3], us: &mut [DVec3]| -> f64 {
+                    let sp = parts[2];
+                    let mut cq = 0.0;
+                    for (o, q) in (sep..nf).enumerate() {
+                        let s = sp.seg[q];
+                        let mut acc = cc[q] - w2 * (dg[q] * tt[q]);
+                        sp.blocks
+                            .each(s[0] as usize, s[1] as usize, sp.col, |m, c| {
+                                acc -= m * hand_u.get(c);
+                            });
+                        sp.blocks
+                            .each(s[1] as usize, s[2] as usize, sp.col, |m, c| {
+                                acc -= m * u1[c - split];
+                            });
+                        sp.blocks
+                            .each(s[2] as usize, s[3] as usize, sp.col, |m, c| {
+                                acc -= m * us[c - sep];
+                            });
+                        us[o] = sp.pinv[q] * acc;
+                        cq += cc[q].dot(tt[q] + us[o]);
+                    }
+                    cq
+                };
+                hand_u.close();
+                let (a0, (a1, a2)) = both(
+                    large,
+                    || {
+                        let _opened = hand_u.open_on_drop();
+                        let a0 = sweep(0, u0);
+                        for (k, &q) in bis.half0_boundary.iter().enumerate() {
+                            hand_u.put(k, u0[q as usize]);
+                        }
+                        hand_u.open();
+                        a0
+                    },
+                    || {
+                        let a1 = sweep(1, u1);
+                        hand_u.wait();
+                        (a1, separator(u1, us))
+                    },
+                );
                 a0 + a1 + a2
             };
             if cq <= 0.0 || !cq.is_finite() {
@@ -824,7 +998,7 @@ mod tests {
     use super::*;
 
     /// The segments of every row hold each of its free off-diagonal blocks once, in the
-    /// runs `Bisection::seg` describes, and no block couples the two halves.
+    /// runs `Bisection::seg` describes (each ascending), and no block couples the two halves.
     fn check_segments(b: &Bisection, p: &BlockPattern, constrained: &[bool]) {
         let (split, sep) = (b.split, b.sep);
         let half = |q: usize| usize::from(q >= split);
@@ -833,28 +1007,46 @@ mod tests {
             let free = (0..p.n())
                 .filter(|&j| j != i && !constrained[j] && p.slot(i as u32, j as u32).is_some())
                 .count();
-            assert_eq!((s[3] - s[0]) as usize, free, "row {i}");
-            assert!(s[0] <= s[1] && s[1] <= s[2] && s[2] <= s[3]);
-            for q in s[0] as usize..s[3] as usize {
-                assert_eq!(p.col(b.slot[q] as usize), b.row[b.col[q] as usize]);
-            }
-            // each run ascends in permuted column
-            for q in s[0] as usize + 1..s[3] as usize {
+            assert_eq!((s[4] - s[0]) as usize, free, "row {i}");
+            assert!(s.windows(2).all(|w| w[0] <= w[1]));
+            // permuted column of each block (a separator row's blocks in half 0 name it
+            // through the boundary list)
+            let pcol = |q: usize| -> usize {
+                let c = b.col[q] as usize;
+                if pi >= sep && q < s[1] as usize {
+                    b.half0_boundary[c] as usize
+                } else {
+                    c
+                }
+            };
+            for q in s[0] as usize..s[4] as usize {
+                assert_eq!(p.col(b.slot[q] as usize), b.row[pcol(q)]);
                 let run_start = s.contains(&(q as u32));
-                assert!(run_start || b.col[q - 1] < b.col[q], "row {i}");
+                assert!(run_start || pcol(q - 1) < pcol(q), "row {i}");
             }
-            let cols =
-                |lo: u32, hi: u32| b.col[lo as usize..hi as usize].iter().map(|&c| c as usize);
+            let cols = |lo: u32, hi: u32| (lo as usize..hi as usize).map(pcol);
             if pi < sep {
                 assert!(cols(s[0], s[1]).all(|c| c < pi && half(c) == half(pi)));
                 assert!(cols(s[1], s[2]).all(|c| c > pi && c < sep && half(c) == half(pi)));
                 assert!(cols(s[2], s[3]).all(|c| c >= sep));
+                assert_eq!(s[3], s[4]);
             } else {
-                assert!(cols(s[0], s[1]).all(|c| c < pi));
-                assert!(cols(s[1], s[2]).all(|c| c > pi));
-                assert_eq!(s[2], s[3]);
+                assert!(cols(s[0], s[1]).all(|c| c < split));
+                assert!(cols(s[1], s[2]).all(|c| (split..sep).contains(&c)));
+                assert!(cols(s[2], s[3]).all(|c| c >= sep && c < pi));
+                assert!(cols(s[3], s[4]).all(|c| c > pi));
             }
         }
+        // the boundary list is exactly the half-0 rows that separator rows read
+        let mut read: Vec<u32> = (sep..b.row.len())
+            .flat_map(|q| {
+                let s = b.seg[q];
+                (s[0] as usize..s[1] as usize).map(|k| b.half0_boundary[b.col[k] as usize])
+            })
+            .collect();
+        read.sort_unstable();
+        read.dedup();
+        assert_eq!(read, b.half0_boundary);
     }
 
     /// A path graph 0–1–…–9, bisected from the end 9: half 0 is 5–9, the separator the one
