@@ -13,7 +13,12 @@
 //! `D̃ = D/ω`, `U = Lᵀ`. Eisenstat's trick gives `Â·p = t + (D̃ + L)⁻¹·(p − (2 − ω)·D̃·t)`,
 //! `t = (D̃ + U)⁻¹·p`: per iteration one backward sweep (the separator, then the two halves
 //! at once, which then read only the separator's finished rows) and one forward sweep (the
-//! two halves at once, then the separator, which reads both).
+//! two halves at once, then the separator, which reads both). The separator's sweeps run
+//! inside the halves' `rayon::join`, not between joins: the first closure sweeps the
+//! separator backward and hands its rows to the second through a [`Handoff`] before going on
+//! with half 0; going forward, it hands half 0's rows next to the separator to the second,
+//! which sweeps the separator after half 1. A serial sweep between the joins let the other
+//! worker fall asleep twice per iteration, which cost more than the separator's work.
 //!
 //! Until session 14 the halves were split with no separator and the blocks coupling them
 //! were left out of `P` (block Jacobi between the halves): on the skin bench's arm and torso
