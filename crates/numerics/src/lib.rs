@@ -4,8 +4,9 @@
 //! copy — [`mesh`] (triangle surfaces and a strict OBJ reader), [`sparse`] (symmetric 3×3
 //! block-sparse matrices whose pattern is built once), [`solve`] (block-Jacobi or block-SSOR
 //! preconditioned, constraint-filtered CG after Baraff–Witkin 1998, and a faer sparse
-//! Cholesky), and
-//! [`implicit`] (assembly of the implicit-Euler system `(M − h·D − h²·K)·Δv = h·(f + h·K·v)`).
+//! Cholesky),
+//! [`implicit`] (assembly of the implicit-Euler system `(M − h·D − h²·K)·Δv = h·(f + h·K·v)`),
+//! and [`awake`] (keeping rayon's other worker awake through a step's short serial sections).
 //!
 //! What it is not: a general linear-algebra library or a physics engine. It knows nothing of
 //! tissue or cloth.
@@ -14,6 +15,7 @@ pub mod mesh;
 pub mod section;
 
 pub use glam::{DMat3, DVec3};
+pub mod awake;
 pub mod implicit;
 mod prefetch;
 pub mod solve;

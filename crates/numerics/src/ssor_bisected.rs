@@ -845,31 +845,40 @@ impl RoundContext<'_> {
                 || parts[0].lower2([b0, c0], [u0, r0]),
                 || parts[1].lower2([b1, c1], [u1, r1]),
             );
+        }
+        // the serial part of the set-up, with the other worker kept awake for the loop
+        let setup = crate::awake::serial_awake_if(large, || {
             parts[2].lower2_separator(&bis.half0_boundary, [&v.rhs, &v.c], [&mut v.u, &mut v.r]);
-        }
-        let (delta0, stop) = match norm {
-            Some(n) => n,
-            None => {
-                let delta0 = energy(&v.u);
-                if !delta0.is_finite() {
-                    return Err(SolveError::NonFinite);
-                }
-                if delta0 == 0.0 {
-                    return Ok(Round {
-                        iterations: 0,
-                        delta: 0.0,
+            let (delta0, stop) = match norm {
+                Some(n) => n,
+                None => {
+                    let delta0 = energy(&v.u);
+                    if !delta0.is_finite() {
+                        return Err(SolveError::NonFinite);
+                    }
+                    if delta0 == 0.0 {
+                        return Ok(None);
+                    }
+                    (
                         delta0,
-                        stop: 0.0,
-                    });
+                        self.settings.threshold(self.a, self.constrained, delta0),
+                    )
                 }
-                let stop = self.settings.threshold(self.a, self.constrained, delta0);
-                (delta0, stop)
+            };
+            for q in 0..nf {
+                v.c[q] = dg[q] * v.r[q];
             }
+            let delta: f64 = (0..nf).map(|q| v.r[q].dot(v.c[q])).sum();
+            Ok(Some((delta0, stop, delta)))
+        })?;
+        let Some((delta0, stop, mut delta)) = setup else {
+            return Ok(Round {
+                iterations: 0,
+                delta: 0.0,
+                delta0: 0.0,
+                stop: 0.0,
+            });
         };
-        for q in 0..nf {
-            v.c[q] = dg[q] * v.r[q];
-        }
-        let mut delta: f64 = (0..nf).map(|q| v.r[q].dot(v.c[q])).sum();
         let (r, c, t, u, x, z) = (&mut v.r, &mut v.c, &mut v.t, &mut v.u, &mut v.x, &mut v.z);
         let mut beta = None;
         let mut it = 0;

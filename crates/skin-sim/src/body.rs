@@ -627,14 +627,17 @@ impl SkinBody {
             .solve_warm_started(&self.solver, &self.constrained, &mut self.dv)?;
         stats.solver_iterations = info.iterations;
         stats.solve_seconds = t_solve.elapsed().as_secs_f64();
-        for (l, &gi) in self.dofs.iter().enumerate() {
-            let gi = gi as usize;
-            self.v[gi] += self.dv[l];
-            self.x[gi] += h * self.v[gi];
-        }
-        if let Some(t) = self.inner_target.take() {
-            self.x[..nv].copy_from_slice(&t);
-        }
+        // serial, with the other worker kept awake for the constraint
+        snug_numerics::awake::serial_awake(|| {
+            for (l, &gi) in self.dofs.iter().enumerate() {
+                let gi = gi as usize;
+                self.v[gi] += self.dv[l];
+                self.x[gi] += h * self.v[gi];
+            }
+            if let Some(t) = self.inner_target.take() {
+                self.x[..nv].copy_from_slice(&t);
+            }
+        });
         stats.forces_integrator_seconds = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
         if !self.material.disable_volume_constraint {

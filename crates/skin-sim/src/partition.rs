@@ -420,13 +420,15 @@ pub fn project_volumes_split(
                 checked: &mut ws.checked[e1..],
                 outside: &mut ws.outside[e1..],
             };
-            let iface = pi.sweep(
-                Phase {
-                    stamp: stamp + 1,
-                    ..ph
-                },
-                &mut stats,
-            );
+            let iface_phase = Phase {
+                stamp: stamp + 1,
+                ..ph
+            };
+            let iface = if large {
+                snug_numerics::awake::serial_awake(|| pi.sweep(iface_phase, &mut stats))
+            } else {
+                pi.sweep(iface_phase, &mut stats)
+            };
             (counts, iface)
         };
         let count = counts.0.0 + counts.1.0 + iface.0;

@@ -1,0 +1,85 @@
+//! Keeping the pool's other worker awake through a short serial section.
+//!
+//! A rayon worker that finds no work spins briefly and then sleeps; on this project's 2-core
+//! VM waking it again for the next `rayon::join` costs tens of microseconds, more than the
+//! short serial sections between a step's parallel ones take. [`serial_awake`] runs such a
+//! section while offering the other worker a job that spins until the section ends, so that
+//! it is still awake for the next join. Measured on the skin bench's arm (two bodies stepped
+//! alternately in one process, with and without): the geometric constraint's mean
+//! 1.088 → 1.019 ms and the step's 4.354 → 4.252 ms (docs/benchmarks.md, session 14).
+//!
+//! Only for short sections: a worker that takes the spinning job is held until the section
+//! ends, and in the coupled runner the pool's other thread may be the one that would run
+//! the cloth's next piece of work.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Sets the flag when dropped (also when the section panics, so the spinner ends and the
+/// join passes the panic on).
+struct SetOnDrop<'a>(&'a AtomicBool);
+
+impl Drop for SetOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Release);
+    }
+}
+
+/// Runs `f` on the calling thread while another worker of the current rayon pool, if one
+/// is idle, spins until `f` returns (see the module docs), and returns `f`'s result. If no
+/// worker takes the spinning job, the calling thread finds it after `f` and it returns at
+/// once.
+pub fn serial_awake<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    let done = AtomicBool::new(false);
+    let (r, ()) = rayon::join(
+        || {
+            let _set = SetOnDrop(&done);
+            f()
+        },
+        || {
+            while !done.load(Ordering::Acquire) {
+                std::hint::spin_loop();
+            }
+        },
+    );
+    r
+}
+
+/// [`serial_awake`] when `parallel` (parallel work follows the section), else just `f`.
+pub fn serial_awake_if<R: Send>(parallel: bool, f: impl FnOnce() -> R + Send) -> R {
+    if parallel { serial_awake(f) } else { f() }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pool(threads: usize) -> rayon::ThreadPool {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool")
+    }
+
+    /// The section's result comes back on one thread and on two, in and outside the pool.
+    #[test]
+    fn returns_the_sections_result() {
+        for threads in [1, 2] {
+            let sum = pool(threads).install(|| serial_awake(|| (1..=100u64).sum::<u64>()));
+            assert_eq!(sum, 5050);
+        }
+        assert_eq!(serial_awake(|| 7), 7);
+        assert_eq!(serial_awake_if(false, || 8), 8);
+    }
+
+    /// A section that panics ends the spinner: the panic reaches the caller instead of the
+    /// join waiting forever.
+    #[test]
+    fn a_panicking_section_does_not_hang() {
+        for threads in [1, 2] {
+            let r = pool(threads).install(|| {
+                std::panic::catch_unwind(|| serial_awake(|| -> u32 { panic!("section") }))
+            });
+            assert!(r.is_err());
+        }
+    }
+}
