@@ -14,7 +14,8 @@
 //! Deterministic: the products are row-parallel with a fixed order within each row, and the
 //! dot products run serially.
 
-use crate::sparse::BlockMatrix;
+use crate::sparse::{BlockMatrix, BlockPattern};
+use glam::DMat3;
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -31,6 +32,30 @@ pub struct SubspaceWarmStart {
 
 /// Rows per rayon task in the fused product.
 const ROWS_PER_TASK: usize = 256;
+
+/// Row `i` of `(A·x_c, A·w₁, A·w₂)` for `v = [x_c, w₁, w₂]`, the first only with `XC` and
+/// the third only with `TWO` (zero otherwise); each sum in slot order.
+#[inline(always)]
+fn row_products<const XC: bool, const TWO: bool>(
+    p: &BlockPattern,
+    blocks: &[DMat3],
+    v: [&[DVec3]; 3],
+    i: usize,
+) -> [DVec3; 3] {
+    let (lo, hi) = p.row_range(i);
+    let mut y = [DVec3::ZERO; 3];
+    for (m, &j) in blocks[lo..hi].iter().zip(&p.cols()[lo..hi]) {
+        let j = j as usize;
+        if XC {
+            y[0] += *m * v[0][j];
+        }
+        y[1] += *m * v[1][j];
+        if TWO {
+            y[2] += *m * v[2][j];
+        }
+    }
+    y
+}
 
 impl SubspaceWarmStart {
     /// Forgets the recorded solutions. Not needed after a change of constraints (rows
@@ -104,26 +129,27 @@ impl SubspaceWarmStart {
         let (w1, w2) = (&self.prev[0], &self.prev[1]);
         let xc = &*dv;
         self.products.resize(n, [DVec3::ZERO; 3]);
-        self.products
+        // one loop per combination of products, with no test per block
+        let products = self
+            .products
             .par_iter_mut()
             .enumerate()
-            .with_min_len(ROWS_PER_TASK)
-            .for_each(|(i, out)| {
-                let (lo, hi) = p.row_range(i);
-                let mut y = [DVec3::ZERO; 3];
-                for s in lo..hi {
-                    let j = p.col(s) as usize;
-                    let m = &blocks[s];
-                    if with_xc {
-                        y[0] += *m * xc[j];
-                    }
-                    y[1] += *m * w1[j];
-                    if k == 2 {
-                        y[2] += *m * w2[j];
-                    }
-                }
-                *out = y;
-            });
+            .with_min_len(ROWS_PER_TASK);
+        let v = [xc, w1, w2];
+        match (with_xc, k == 2) {
+            (false, false) => {
+                products.for_each(|(i, out)| *out = row_products::<false, false>(p, blocks, v, i))
+            }
+            (false, true) => {
+                products.for_each(|(i, out)| *out = row_products::<false, true>(p, blocks, v, i))
+            }
+            (true, false) => {
+                products.for_each(|(i, out)| *out = row_products::<true, false>(p, blocks, v, i))
+            }
+            (true, true) => {
+                products.for_each(|(i, out)| *out = row_products::<true, true>(p, blocks, v, i))
+            }
+        }
         // Galerkin system (WᵀA W)·c = Wᵀ(b − A·x_c), serial sums in row order.
         let mut g = [[0.0; 2]; 2];
         let mut r = [0.0; 2];
