@@ -94,7 +94,8 @@ struct Row {
 /// Runs the scenes and prints (and optionally writes) the table.
 ///
 /// # Errors
-/// A scene that fails to load or run, `repeat` = 0, or an unknown name in `only`.
+/// A scene file missing from `scenes/` under the current directory, a scene that fails to
+/// load or run, `repeat` = 0, or an unknown name in `only`.
 pub fn table1(o: &Table1Options<'_>, stop: Arc<AtomicBool>) -> Result<()> {
     anyhow::ensure!(o.repeat >= 1, "--repeat must be at least 1");
     let stem = |f: &str| {
@@ -115,10 +116,27 @@ pub fn table1(o: &Table1Options<'_>, stop: Arc<AtomicBool>) -> Result<()> {
     }
     let selected: Vec<(&str, &'static str)> = ROWS
         .iter()
-        .filter(|(f, _)| Path::new(f).exists())
         .filter(|(f, _)| o.only.is_empty() || o.only.contains(&stem(f)))
         .copied()
         .collect();
+    // the scene files are named relative to the repository root: a missing one is an error,
+    // not a row left out of the table
+    let missing: Vec<&str> = selected
+        .iter()
+        .map(|(f, _)| *f)
+        .filter(|f| !Path::new(f).exists())
+        .collect();
+    anyhow::ensure!(
+        missing.is_empty(),
+        "table1 reads its scenes from scenes/ under the current directory ({}), and {} of them \
+         {} missing: {}; run it from the snug repository root",
+        std::env::current_dir()
+            .map(|d| d.display().to_string())
+            .unwrap_or_else(|_| "unknown".into()),
+        missing.len(),
+        if missing.len() == 1 { "is" } else { "are" },
+        missing.join(", ")
+    );
     let mut rows: Vec<Row> = Vec::new();
     for round in 0..o.repeat {
         for (k, (file, paper)) in selected.iter().enumerate() {

@@ -289,7 +289,8 @@ fn check_rejects_a_bad_start_on_body() {
 }
 
 /// `snug table1 --only A,B --repeat 2`: two rows, each FPS cell the median with the range
-/// of two runs around it; an unknown scene name is an error that lists the scenes.
+/// of two runs around it; an unknown scene name is an error that lists the scenes, and so is
+/// running it where `scenes/` is not.
 #[test]
 fn table1_repeats_and_filters_scenes() {
     let md = tmp("table1").with_extension("md");
@@ -344,5 +345,21 @@ fn table1_repeats_and_filters_scenes() {
         err.contains("bracelett") && err.contains("skirt-all-regions"),
         "{err}"
     );
+    // run away from the repository root, the scenes are missing: an error naming them, not
+    // an empty table
+    let elsewhere = tmp("table1-elsewhere");
+    std::fs::create_dir_all(&elsewhere).expect("dir");
+    let away = snug()
+        .current_dir(&elsewhere)
+        .args(["table1", "--only", "bracelet", "--steps", "1"])
+        .output()
+        .expect("run snug");
+    assert!(!away.status.success());
+    let err = String::from_utf8_lossy(&away.stderr);
+    assert!(
+        err.contains("scenes/bracelet.ron") && err.contains("repository root"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&elsewhere);
     let _ = std::fs::remove_file(&md);
 }
