@@ -12,7 +12,7 @@
 //! ends, and in the coupled runner the pool's other thread may be the one that would run
 //! the cloth's next piece of work.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 /// Sets the flag when dropped (also when the section panics, so the spinner ends and the
 /// join passes the panic on).
@@ -24,19 +24,30 @@ impl Drop for SetOnDrop<'_> {
     }
 }
 
-/// Runs `f` on the calling thread while another worker of the current rayon pool, if one
-/// is idle, spins until `f` returns (see the module docs), and returns `f`'s result. If no
-/// worker takes the spinning job, the calling thread finds it after `f` and it returns at
-/// once.
+/// Runs `f` (on the calling thread, inside a pool) while another worker of the current rayon
+/// pool, if one is idle, spins until `f` returns (see the module docs), and returns `f`'s
+/// result. If no worker takes the spinning job, the thread that ran `f` finds it after `f`
+/// and it returns at once; it also returns at once if that thread picks it up while `f`
+/// itself waits inside rayon (a nested `install` or `join`), which would otherwise wait for
+/// itself.
 pub fn serial_awake<R: Send>(f: impl FnOnce() -> R + Send) -> R {
     let done = AtomicBool::new(false);
+    let owner = AtomicUsize::new(usize::MAX);
     let (r, ()) = rayon::join(
         || {
+            owner.store(
+                rayon::current_thread_index().unwrap_or(usize::MAX - 1),
+                Ordering::Relaxed,
+            );
             let _set = SetOnDrop(&done);
             f()
         },
         || {
+            let me = rayon::current_thread_index().unwrap_or(usize::MAX - 1);
             while !done.load(Ordering::Acquire) {
+                if owner.load(Ordering::Relaxed) == me {
+                    return;
+                }
                 std::hint::spin_loop();
             }
         },
@@ -69,6 +80,22 @@ mod tests {
         }
         assert_eq!(serial_awake(|| 7), 7);
         assert_eq!(serial_awake_if(false, || 8), 8);
+    }
+
+    /// A section that itself waits inside rayon (a nested join and an `install` into another
+    /// pool) while its own spinner may be popped by the same thread: it ends.
+    #[test]
+    fn a_section_that_uses_rayon_does_not_wait_for_itself() {
+        let other = pool(1);
+        for threads in [1, 2] {
+            let r = pool(threads).install(|| {
+                serial_awake(|| {
+                    let (a, b) = rayon::join(|| 1, || 2);
+                    a + b + other.install(|| 3)
+                })
+            });
+            assert_eq!(r, 6);
+        }
     }
 
     /// A section that panics ends the spinner: the panic reaches the caller instead of the

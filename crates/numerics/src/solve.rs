@@ -311,8 +311,8 @@ pub enum Preconditioner {
     /// Block SSOR with relaxation `ω` over the free rows ordered by a breadth-first bisection:
     /// two halves that share no block, then the separator between them (one cross-section
     /// of a limb). The two halves' sweeps run on two threads and the small separator's on
-    /// one; the preconditioner is the whole SSOR of that ordering, so CG takes about as many
-    /// iterations as with [`Preconditioner::BlockSsor`] (`src/ssor_bisected.rs`). Needs a
+    /// one; the preconditioner is the whole SSOR of that ordering, so CG takes within about
+    /// 10 % of [`Preconditioner::BlockSsor`]'s iterations (`src/ssor_bisected.rs`). Needs a
     /// symmetric matrix; bit-identical whatever the thread count.
     BlockSsorBisected(f64),
     /// [`Preconditioner::BlockSsorBisected`] with the sweeps reading `f32` copies of the
@@ -971,6 +971,92 @@ pub(crate) mod tests {
             it1 <= plain + plain / 10 + 1,
             "bisected {it1} vs plain {plain}"
         );
+    }
+
+    /// The bisected solve's hand-offs between its two threads, many times over on two
+    /// threads: every run gives the one-thread run's bits and a small true residual (a
+    /// hand-off read before it is written would show in either).
+    #[test]
+    fn bisected_ssor_hand_offs_hold_over_many_runs() {
+        let (n, a, b, c) = strip_system();
+        let settings = CgSettings {
+            tolerance: 1e-10,
+            max_iterations: 1000,
+            absolute_tolerance: 0.0,
+        };
+        let pre = Preconditioner::BlockSsorBisected(1.4);
+        let solve = |threads: usize, runs: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            pool.install(|| {
+                (0..runs)
+                    .map(|_| {
+                        let mut x = vec![DVec3::ZERO; n];
+                        let mut ws = CgWorkspace::default();
+                        solve_pcg_with(&a, &b, &c, &mut x, &settings, pre, &mut ws).expect("pcg");
+                        x
+                    })
+                    .collect::<Vec<_>>()
+            })
+        };
+        let one = solve(1, 1).pop().expect("run");
+        let bn = b.iter().map(|v| v.length_squared()).sum::<f64>().sqrt();
+        assert!(residual(&a, &b, &one, &c) <= 1e-8 * bn);
+        for x in solve(2, 30) {
+            assert!(
+                x.iter()
+                    .zip(&one)
+                    .all(|(p, q)| p.to_array() == q.to_array())
+            );
+        }
+    }
+
+    /// A matrix graph of two separate chains: the bisection may find no separator, and the
+    /// bisected solve still solves the system (against the exact answer).
+    #[test]
+    fn bisected_ssor_solves_a_disconnected_system() {
+        let n = 2400;
+        let pairs: Vec<(u32, u32)> = (0..n as u32 - 1)
+            .filter(|&i| i + 1 != n as u32 / 2)
+            .map(|i| (i, i + 1))
+            .collect();
+        let p = Arc::new(BlockPattern::symmetric(n, pairs.iter().copied()));
+        let mut a = BlockMatrix::zeros(p.clone());
+        for &(i, j) in &pairs {
+            let k = DMat3::from_diagonal(DVec3::new(3.0, 2.0, 1.0));
+            a.add(p.diag_slot(i as usize), k);
+            a.add(p.diag_slot(j as usize), k);
+            a.add(p.slot(i, j).expect("off"), -k);
+            a.add(p.slot(j, i).expect("off"), -k);
+        }
+        for i in 0..n {
+            a.add(p.diag_slot(i), DMat3::IDENTITY * 0.1);
+        }
+        let b: Vec<DVec3> = (0..n)
+            .map(|i| DVec3::new(1.0, (i % 7) as f64, -1.0))
+            .collect();
+        let c = vec![false; n];
+        let settings = CgSettings {
+            tolerance: 1e-10,
+            max_iterations: 5000,
+            absolute_tolerance: 0.0,
+        };
+        let mut x = vec![DVec3::ZERO; n];
+        let mut ws = CgWorkspace::default();
+        solve_pcg_with(
+            &a,
+            &b,
+            &c,
+            &mut x,
+            &settings,
+            Preconditioner::BlockSsorBisected(1.4),
+            &mut ws,
+        )
+        .expect("pcg");
+        let bn = b.iter().map(|v| v.length_squared()).sum::<f64>().sqrt();
+        assert!(residual(&a, &b, &x, &c) <= 1e-8 * bn);
     }
 
     /// The mixed-precision sweeps' `f64` check: at a loose tolerance the first answer passes

@@ -18,7 +18,10 @@
 //! separator backward and hands its rows to the second through a [`Handoff`] before going on
 //! with half 0; going forward, it hands half 0's rows next to the separator to the second,
 //! which sweeps the separator after half 1. A serial sweep between the joins let the other
-//! worker fall asleep twice per iteration, which cost more than the separator's work.
+//! worker fall asleep twice per iteration, which cost more than the separator's work. (The
+//! set-up's one forward sweep per solve still sweeps the separator after the join.) The
+//! waits cannot hang: only a join's second closure waits, on the first, which runs first on
+//! the calling thread and never enters rayon itself.
 //!
 //! Until session 14 the halves were split with no separator and the blocks coupling them
 //! were left out of `P` (block Jacobi between the halves): on the skin bench's arm and torso

@@ -627,8 +627,11 @@ impl SkinBody {
             .solve_warm_started(&self.solver, &self.constrained, &mut self.dv)?;
         stats.solver_iterations = info.iterations;
         stats.solve_seconds = t_solve.elapsed().as_secs_f64();
-        // serial, with the other worker kept awake for the constraint
-        snug_numerics::awake::serial_awake(|| {
+        // serial, with the other worker kept awake for the constraint when that has parallel
+        // work (its entry volumes or its two parts)
+        let parallel_next = !self.material.disable_volume_constraint
+            && self.mesh.tets.len() >= crate::constraint::PAR_MIN;
+        snug_numerics::awake::serial_awake_if(parallel_next, || {
             for (l, &gi) in self.dofs.iter().enumerate() {
                 let gi = gi as usize;
                 self.v[gi] += self.dv[l];

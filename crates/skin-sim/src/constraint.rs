@@ -23,7 +23,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Below this many tets the entry volumes are computed serially.
-const PAR_MIN: usize = 4096;
+pub(crate) const PAR_MIN: usize = 4096;
 
 /// How λ is found.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
