@@ -26,8 +26,8 @@
 //! Until session 14 the halves were split with no separator and the blocks coupling them
 //! were left out of `P` (block Jacobi between the halves): on the skin bench's arm and torso
 //! 32 % and 46 % more CG iterations per step than plain SSOR in the natural order. The
-//! separator costs a short serial sweep (about 3 % of the rows); the count is now 1 % and
-//! 11 % over plain SSOR's (docs/benchmarks.md, session 14).
+//! separator's rows (about 3 %) are swept by one thread while the other sweeps its half; the
+//! count is now 1 % and 11 % over plain SSOR's (docs/benchmarks.md, session 14).
 //!
 //! Each part is swept in a fixed order and the sums are added in a fixed order, so the
 //! result is bit-identical whatever the rayon thread count.
