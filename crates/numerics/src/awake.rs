@@ -71,6 +71,17 @@ mod tests {
             .expect("pool")
     }
 
+    /// `f`'s result, or a test failure if it has not returned within 20 s (a hang fails the
+    /// test instead of stalling the suite).
+    fn within_20s<R: Send + 'static>(f: impl FnOnce() -> R + Send + 'static) -> R {
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let _ = tx.send(f());
+        });
+        rx.recv_timeout(std::time::Duration::from_secs(20))
+            .expect("serial_awake hung")
+    }
+
     /// The section's result comes back on one thread and on two, in and outside the pool.
     #[test]
     fn returns_the_sections_result() {
@@ -86,12 +97,14 @@ mod tests {
     /// pool) while its own spinner may be popped by the same thread: it ends.
     #[test]
     fn a_section_that_uses_rayon_does_not_wait_for_itself() {
-        let other = pool(1);
         for threads in [1, 2] {
-            let r = pool(threads).install(|| {
-                serial_awake(|| {
-                    let (a, b) = rayon::join(|| 1, || 2);
-                    a + b + other.install(|| 3)
+            let r = within_20s(move || {
+                let other = pool(1);
+                pool(threads).install(|| {
+                    serial_awake(|| {
+                        let (a, b) = rayon::join(|| 1, || 2);
+                        a + b + other.install(|| 3)
+                    })
                 })
             });
             assert_eq!(r, 6);
@@ -103,10 +116,13 @@ mod tests {
     #[test]
     fn a_panicking_section_does_not_hang() {
         for threads in [1, 2] {
-            let r = pool(threads).install(|| {
-                std::panic::catch_unwind(|| serial_awake(|| -> u32 { panic!("section") }))
+            let r = within_20s(move || {
+                pool(threads).install(|| {
+                    std::panic::catch_unwind(|| serial_awake(|| -> u32 { panic!("section") }))
+                        .is_err()
+                })
             });
-            assert!(r.is_err());
+            assert!(r);
         }
     }
 }
