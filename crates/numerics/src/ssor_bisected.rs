@@ -234,18 +234,18 @@ impl Bisection {
             };
             self.seg.push(seg);
         }
-        let mut boundary_index = vec![u32::MAX; split];
+        // the half-0 rows separator rows read, ascending, and each one's place in that list
+        let mut read = vec![false; split];
         for q in sep..self.row.len() {
             let [h0, h1, ..] = self.seg[q];
-            for c in &self.col[h0 as usize..h1 as usize] {
-                boundary_index[*c as usize] = 0;
+            for &c in &self.col[h0 as usize..h1 as usize] {
+                read[c as usize] = true;
             }
         }
-        for (pj, k) in boundary_index.iter_mut().enumerate() {
-            if *k == 0 {
-                *k = self.half0_boundary.len() as u32;
-                self.half0_boundary.push(pj as u32);
-            }
+        let mut boundary_index = vec![u32::MAX; split];
+        for (pj, _) in read.iter().enumerate().filter(|(_, r)| **r) {
+            boundary_index[pj] = self.half0_boundary.len() as u32;
+            self.half0_boundary.push(pj as u32);
         }
         for q in sep..self.row.len() {
             let [h0, h1, ..] = self.seg[q];
