@@ -10,6 +10,7 @@ use crate::params::{Attachment, ClothParams, ClothStepStats, Motion};
 use crate::solver::ClothCholesky;
 use glam::{DMat3, DVec2, DVec3};
 use rayon::prelude::*;
+use snug_numerics::gather::{gather3, gather4};
 use snug_numerics::implicit::{DirectionConstraint, ImplicitSystem, LinearSolver};
 use snug_numerics::solve::SolveError;
 use snug_numerics::sparse::BlockPattern;
@@ -376,8 +377,8 @@ impl Cloth {
         for (k, t) in g.triangles.iter().enumerate() {
             let uv = match (&rest_shapes, &g.pattern) {
                 (Some(r), _) => flatten(r[k]),
-                (None, Some(p)) => t.map(|i| p[i as usize]),
-                (None, None) => flatten(t.map(|i| g.positions[i as usize])),
+                (None, Some(p)) => gather3(p, t),
+                (None, None) => flatten(gather3(&g.positions, t)),
             };
             let longest = (0..3)
                 .map(|e| uv[e].distance_squared(uv[(e + 1) % 3]))
@@ -410,7 +411,7 @@ impl Cloth {
                 to: g
                     .triangles
                     .iter()
-                    .map(|t| t.map(|i| g.positions[i as usize]))
+                    .map(|t| gather3(&g.positions, t))
                     .collect(),
             },
         });
@@ -748,7 +749,7 @@ impl Cloth {
             self.triangles
                 .iter()
                 .zip(&self.rest)
-                .map(|(t, r)| r.strain(&t.map(|i| self.x[i as usize]), s)),
+                .map(|(t, r)| r.strain(&gather3(&self.x, t), s)),
         );
     }
 
@@ -760,7 +761,7 @@ impl Cloth {
             .iter()
             .zip(&self.rest)
             .map(|(t, r)| {
-                let e = r.strain(&t.map(|i| self.x[i as usize]), s);
+                let e = r.strain(&gather3(&self.x, t), s);
                 e[0].max(e[1])
             })
             .fold(f64::NEG_INFINITY, f64::max)
@@ -807,8 +808,8 @@ impl Cloth {
         f.clear();
         f.resize(self.x.len(), DVec3::ZERO);
         for (t, r) in self.triangles.iter().zip(&self.rest) {
-            let xs = t.map(|i| self.x[i as usize]);
-            let vs = t.map(|i| self.v[i as usize]);
+            let xs = gather3(&self.x, t);
+            let vs = gather3(&self.v, t);
             let fe = forces::membrane_force(r, &m, s, &xs, &vs);
             for c in 0..3 {
                 f[t[c] as usize] += fe[c];
@@ -855,11 +856,11 @@ impl Cloth {
         let z4 = [DVec3::ZERO; 4];
         let mut e = 0.0;
         for (t, r) in self.triangles.iter().zip(&self.rest) {
-            let xs = t.map(|i| self.x[i as usize]);
+            let xs = gather3(&self.x, t);
             e += forces::membrane(r, &m, s, &xs, &z3, Jacobian::Exact).energy;
         }
         for h in &self.hinges {
-            let xs = h.vertices.map(|i| self.x[i as usize]);
+            let xs = gather4(&self.x, &h.vertices);
             e += forces::bending(h, self.fabric.bending, 0.0, s, &xs, &z4).energy;
         }
         let k = self.params.seam_stiffness_for(&self.fabric);
@@ -993,8 +994,8 @@ impl Cloth {
         {
             let (x, v) = (&self.x, &self.v);
             let kernel = |((rhs, blocks), (rest, t)): ((&mut _, &mut _), (&_, &[u32; 3]))| {
-                let xs = t.map(|i| x[i as usize]);
-                let vs = t.map(|i| v[i as usize]);
+                let xs = gather3(x, t);
+                let vs = gather3(v, t);
                 (*rhs, *blocks) = forces::membrane_step(rest, &mem, s, &xs, &vs, h);
             };
             if self.triangles.len() >= 2 * TRI_CHUNK {

@@ -42,6 +42,7 @@
 
 use crate::dph::{Dph, SurfaceHit};
 use glam::{DMat3, DVec3};
+use snug_numerics::gather::gather3;
 
 /// Parameters of the exchange.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -365,7 +366,7 @@ pub fn exchange(
         subdivision.update(cloth.triangles, p.subdivision, &lattice);
         points.clear();
         points.extend(subdivision.source.iter().map(|&(t, k)| {
-            let [a, b, c] = cloth.triangles[t as usize].map(|i| cloth.x[i as usize]);
+            let [a, b, c] = gather3(cloth.x, &cloth.triangles[t as usize]);
             let w = lattice[k as usize];
             w[0] * a + w[1] * b + w[2] * c
         }));

@@ -23,6 +23,7 @@ use cloth_sim::{Cloth, ContactHold};
 use crossbeam_channel::{Receiver, Sender, unbounded};
 use glam::{DMat3, DVec3};
 use skin_sim::SkinBody;
+use snug_numerics::gather::gather3;
 use snug_numerics::mesh::vertex_normals_into;
 use std::thread::JoinHandle;
 use std::time::Instant;
@@ -213,7 +214,7 @@ pub struct CoupledStepper {
 fn surface_areas(x: &[DVec3], tris: &[[u32; 3]]) -> Vec<f64> {
     tris.iter()
         .map(|t| {
-            let [a, b, c] = t.map(|i| x[i as usize]);
+            let [a, b, c] = gather3(x, t);
             0.5 * (b - a).cross(c - a).length()
         })
         .collect()

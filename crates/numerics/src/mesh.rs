@@ -4,6 +4,7 @@
 //! `a/b/c` index forms and negative indices are understood); everything else is ignored.
 //! Errors name the file and line.
 
+use crate::gather::gather3;
 use glam::DVec3;
 use std::path::{Path, PathBuf};
 
@@ -78,7 +79,7 @@ impl TriMesh {
         self.triangles
             .iter()
             .map(|t| {
-                let [a, b, c] = t.map(|i| self.positions[i as usize]);
+                let [a, b, c] = gather3(&self.positions, t);
                 a.dot(b.cross(c)) / 6.0
             })
             .sum()
@@ -99,7 +100,7 @@ pub fn vertex_normals_into(positions: &[DVec3], triangles: &[[u32; 3]], n: &mut 
     n.clear();
     n.resize(positions.len(), DVec3::ZERO);
     for t in triangles {
-        let [a, b, c] = t.map(|i| positions[i as usize]);
+        let [a, b, c] = gather3(positions, t);
         let fn_ = (b - a).cross(c - a);
         for &i in t {
             n[i as usize] += fn_;

@@ -9,6 +9,7 @@ use crate::layers::{TissueMesh, orient_positive};
 use crate::material::TissueMaterial;
 use crate::partition::{SplitWorkspace, TetPartition, project_volumes_split};
 use glam::{DMat3, DVec3};
+use snug_numerics::gather::gather4;
 use snug_numerics::implicit::{ImplicitSystem, LinearSolver};
 use snug_numerics::solve::{CgSettings, Preconditioner};
 use snug_numerics::sparse::BlockPattern;
@@ -144,7 +145,7 @@ impl SkinBody {
         let mut mass = vec![0.0; n];
         let mut tet_rest = Vec::with_capacity(mesh.tets.len());
         for (t, tet) in mesh.tets.iter().enumerate() {
-            let v = tet_volume(&tet.map(|i| mesh.positions[i as usize]));
+            let v = tet_volume(&gather4(&mesh.positions, tet));
             if v.is_nan() || v <= 0.0 {
                 return Err(SkinError::InvertedTet {
                     triangle: mesh.tet_triangle[t] as usize,
@@ -403,7 +404,7 @@ impl SkinBody {
         self.mesh
             .tets
             .iter()
-            .map(|t| tet_volume(&t.map(|i| self.x[i as usize])))
+            .map(|t| tet_volume(&gather4(&self.x, t)))
             .sum()
     }
 
@@ -414,7 +415,7 @@ impl SkinBody {
             .tets
             .iter()
             .zip(&self.tet_rest)
-            .map(|(t, r)| tet_volume(&t.map(|i| self.x[i as usize])) / r)
+            .map(|(t, r)| tet_volume(&gather4(&self.x, t)) / r)
             .collect()
     }
 

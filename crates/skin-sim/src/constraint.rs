@@ -411,7 +411,7 @@ pub fn project_volumes_with(
             *v = if frozen(tet) {
                 f64::NAN
             } else {
-                tet_volume(&tet.map(|i| xr[i as usize]))
+                tet_volume(&gather4(xr, tet))
             };
         };
         if tets.len() >= PAR_MIN {
@@ -532,7 +532,7 @@ pub(crate) fn jittered_lattice(
                     (c(1, 0, 1), c(1, 0, 0)),
                 ] {
                     let mut t = [v0, p, q, v7];
-                    let pos = t.map(|i| rest_x[i as usize]);
+                    let pos = gather4(&rest_x, &t);
                     if tet_volume(&pos) < 0.0 {
                         t.swap(1, 2);
                     }
@@ -543,7 +543,7 @@ pub(crate) fn jittered_lattice(
     }
     let rest: Vec<f64> = tets
         .iter()
-        .map(|t| tet_volume(&t.map(|i| rest_x[i as usize])))
+        .map(|t| tet_volume(&gather4(&rest_x, t)))
         .collect();
     let inv: Vec<f64> = (0..rest_x.len())
         .map(|q| if q % 7 == 0 { 0.0 } else { 1.0 + rnd().abs() })

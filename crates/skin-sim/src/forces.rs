@@ -132,19 +132,7 @@ pub fn tet_volume(x: &[DVec3; 4]) -> f64 {
     (x[1] - x[0]).dot((x[2] - x[0]).cross(x[3] - x[0])) * SIXTH
 }
 
-/// The values of `x` at a tet's four vertices. An array literal, not `tet.map(..)`: the map
-/// builds the array through a stack copy whose 16-byte reloads straddle its 24-byte stores,
-/// which stalls store-to-load forwarding in the constraint's sweeps (perf, docs/benchmarks.md).
-#[inline(always)]
-#[must_use]
-pub(crate) fn gather4<T: Copy>(x: &[T], tet: &[u32; 4]) -> [T; 4] {
-    [
-        x[tet[0] as usize],
-        x[tet[1] as usize],
-        x[tet[2] as usize],
-        x[tet[3] as usize],
-    ]
-}
+pub(crate) use snug_numerics::gather::{gather3, gather4};
 
 /// `1/6` (rounded), so that the volume kernels multiply instead of divide.
 const SIXTH: f64 = 1.0 / 6.0;
@@ -244,7 +232,7 @@ pub fn enclosed_volume(x: &[DVec3], faces: &[[u32; 3]]) -> f64 {
     faces
         .iter()
         .map(|f| {
-            let [a, b, c] = f.map(|i| x[i as usize]);
+            let [a, b, c] = gather3(x, f);
             // A·n = ½ (b−a)×(c−a)
             let an = 0.5 * (b - a).cross(c - a);
             an.dot(a + b + c) / 9.0
@@ -264,7 +252,7 @@ pub fn enclosed_volume_with_gradient(x: &[DVec3], faces: &[[u32; 3]], grad: &mut
     grad.fill(DVec3::ZERO);
     let mut v = 0.0;
     for f in faces {
-        let [a, b, c] = f.map(|i| x[i as usize]);
+        let [a, b, c] = gather3(x, f);
         let bc = b.cross(c);
         v += a.dot(bc);
         grad[f[0] as usize] += SIXTH * bc;

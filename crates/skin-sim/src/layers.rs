@@ -16,6 +16,7 @@ use crate::error::SkinError;
 use crate::forces::tet_volume;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
+use snug_numerics::gather::{gather3, gather4};
 use snug_numerics::mesh::{TriMesh, read_obj, vertex_normals};
 use std::path::{Path, PathBuf};
 
@@ -343,7 +344,7 @@ impl TetLayerBuilder {
                     detail: format!("triangle {t} references a vertex ≥ {nv}"),
                 });
             }
-            let [a, b, c] = tri.map(|i| skin[i as usize]);
+            let [a, b, c] = gather3(skin, tri);
             let area = 0.5 * (b - a).cross(c - a).length();
             let scale = (b - a).length_squared().max((c - a).length_squared());
             if area.is_nan() || area <= 1e-10 * scale || area < 1e-14 {
@@ -414,10 +415,10 @@ impl TetLayerBuilder {
             let (tets, layer, tri_of) = split_prisms(&tris, &active, skin);
             let mut bad: Vec<(usize, usize, f64)> = Vec::new();
             for (k, tet) in tets.iter().enumerate() {
-                let v = tet_volume(&tet.map(|i| positions[i as usize]));
+                let v = tet_volume(&gather4(&positions, tet));
                 // reference: prism height × triangle area scale
                 let t = tri_of[k] as usize;
-                let [a, b, c] = tris[t].map(|i| skin[i as usize]);
+                let [a, b, c] = gather3(skin, &tris[t]);
                 let area = 0.5 * (b - a).cross(c - a).length();
                 if v <= 1e-3 * area * rs.min_outer_thickness.min(rs.min_inner_thickness) / 3.0 {
                     bad.push((t, layer[k] as usize, v));
@@ -518,7 +519,7 @@ fn split_prisms(
         s.sort_unstable();
         let [a, b, c] = s;
         // ideal prism: top = skin triangle, bottom = shifted along −normal by its size
-        let [pa, pb, pc] = tri.map(|i| skin[i as usize]);
+        let [pa, pb, pc] = gather3(skin, tri);
         let n = (pb - pa).cross(pc - pa);
         let off = n.normalize_or_zero() * n.length().sqrt();
         let ideal = |i: u32| {
@@ -552,7 +553,7 @@ fn split_prisms(
 /// Orients every tet positively (swaps two vertices of negative ones). Called once by the body.
 pub fn orient_positive(positions: &[DVec3], tets: &mut [[u32; 4]]) {
     for t in tets {
-        if tet_volume(&t.map(|i| positions[i as usize])) < 0.0 {
+        if tet_volume(&gather4(positions, t)) < 0.0 {
             t.swap(2, 3);
         }
     }

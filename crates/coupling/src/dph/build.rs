@@ -3,6 +3,7 @@
 use super::{Aabb, Dph, DphError, Edge, FLIP, LEAF, Leaf, NONE, Node, Packet, PrismBand, WIDTH};
 use glam::DVec3;
 use rayon::prelude::*;
+use snug_numerics::gather::gather3;
 
 /// Relative area threshold below which a triangle counts as degenerate:
 /// `|(b − a) × (c − a)| ≤ DEGENERATE_REL · (longest edge)²`.
@@ -52,7 +53,7 @@ pub(super) fn check_triangle(positions: &[DVec3], t: usize, tri: [u32; 3]) -> Re
     if tri[0] == tri[1] || tri[1] == tri[2] || tri[2] == tri[0] {
         return Err(DphError::DegenerateTriangle { triangle: t });
     }
-    let [a, b, c] = tri.map(|v| positions[v as usize]);
+    let [a, b, c] = gather3(positions, &tri);
     let longest2 = (b - a)
         .length_squared()
         .max((c - b).length_squared())

@@ -155,6 +155,7 @@ mod tests;
 mod validate;
 
 use glam::DVec3;
+use snug_numerics::gather::gather3;
 
 pub use query::{ClosestPoint, Feature, brute_force_closest, closest_point_on_triangle};
 
@@ -668,7 +669,7 @@ impl Dph {
         self.fan[s..e]
             .iter()
             .fold(DVec3::ZERO, |n, &t| {
-                let [a, b, c] = self.triangles[t as usize].map(|i| self.positions[i as usize]);
+                let [a, b, c] = gather3(&self.positions, &self.triangles[t as usize]);
                 n + (b - a).cross(c - a)
             })
             .normalize_or_zero()

@@ -3,6 +3,7 @@
 use super::{Dph, LEAF, NONE, Node, SurfaceHit};
 use glam::DVec3;
 use rayon::prelude::*;
+use snug_numerics::gather::gather3;
 
 /// Which feature of a triangle a closest point lies on. Edge `k` runs from vertex `k` to
 /// vertex `(k + 1) % 3`.
@@ -211,7 +212,7 @@ impl Dph {
             return None;
         }
         let tri = *self.triangles.get(triangle as usize)?;
-        let [a, b, c] = tri.map(|i| self.positions[i as usize]);
+        let [a, b, c] = gather3(&self.positions, &tri);
         let cp = closest_point_on_triangle(p, a, b, c);
         let d2 = (p - cp.point).length_squared();
         // the height as the query computes it for a containing prism (same plane, same bits)
@@ -422,7 +423,7 @@ impl Dph {
                     if u == t {
                         continue;
                     }
-                    let [a, b, c] = self.triangles[u as usize].map(|i| self.positions[i as usize]);
+                    let [a, b, c] = gather3(&self.positions, &self.triangles[u as usize]);
                     let cu = closest_point_on_triangle(p, a, b, c);
                     let d2 = (p - cu.point).length_squared();
                     if d2 < best_d2 {

@@ -11,6 +11,7 @@ use super::{
 };
 use glam::DVec3;
 use rayon::prelude::*;
+use snug_numerics::gather::gather3;
 
 impl Dph {
     /// Refits the hierarchy to new positions of the same surface (same vertex count and
@@ -332,7 +333,7 @@ impl Dph {
 
 /// Unit normal of a triangle (zero if degenerate).
 fn face_normal(positions: &[DVec3], tri: [u32; 3]) -> DVec3 {
-    let [a, b, c] = tri.map(|v| positions[v as usize]);
+    let [a, b, c] = gather3(positions, &tri);
     (b - a).cross(c - a).normalize_or_zero()
 }
 
@@ -477,7 +478,7 @@ fn compute_leaf(
     band: PrismBand,
     tol: f64,
 ) -> Aabb {
-    let v = tri.map(|i| positions[i as usize]);
+    let v = gather3(positions, &tri);
     let n = face_normals[leaf.triangle as usize];
     let mut clamped = false;
     let mut m_clamped = [DVec3::ZERO; 3];

@@ -2,6 +2,7 @@
 
 use super::refit::{band_box, prism_corners};
 use super::{Dph, DphError, LEAF, NONE, WIDTH};
+use snug_numerics::gather::gather3;
 
 impl Dph {
     /// Checks the hierarchy: every node and leaf is reached exactly once from the root,
@@ -84,7 +85,7 @@ impl Dph {
                     return bad(t, "triangle appears in more than one leaf");
                 }
                 leaf_of[t] = li as u32;
-                if tri.map(|v| self.positions[v as usize]) != leaf.verts {
+                if gather3(&self.positions, tri) != leaf.verts {
                     return bad(
                         parent,
                         "leaf corners differ from the positions (missing refit?)",
