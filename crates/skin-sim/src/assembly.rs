@@ -114,6 +114,11 @@ pub(crate) struct Assembly {
     /// Per tet, this step's [`TetRowData`] (zero for inactive tets).
     tet_pre: Vec<TetRowData>,
     row_constrained: Vec<bool>,
+    /// Every off-diagonal slot of every free row is the slot of exactly one of the row's
+    /// edges (the pattern is the edges' pairs, as `SkinBody` builds it): the edge then
+    /// writes its block instead of adding it to a zeroed one, and the row is not cleared
+    /// first (the same values; only a zero block's sign could differ).
+    edges_cover: bool,
     /// `GROUPS + 1` row bounds of the parallel groups.
     groups: Vec<u32>,
 }
@@ -123,6 +128,12 @@ impl Assembly {
     #[cfg(test)]
     pub(crate) fn elements(&self) -> (&[EdgeSpring], &[TetSpring]) {
         (&self.edges, &self.tets)
+    }
+
+    /// Whether the rows skip their clearing (see the `edges_cover` field).
+    #[cfg(test)]
+    pub(crate) fn edges_cover(&self) -> bool {
+        self.edges_cover
     }
 
     /// Builds the per-row element lists. `local[g]` is the local index of global vertex `g`
@@ -229,6 +240,21 @@ impl Assembly {
         if let Some(last) = groups.last_mut() {
             *last = n as u32;
         }
+        let edges_cover = (0..n).all(|r| {
+            if constrained[r] {
+                return true;
+            }
+            let (lo, hi) = pattern.row_range(r);
+            let mut hits = vec![0u8; hi - lo];
+            hits[pattern.diag_slot(r) - lo] = 1;
+            for re in &row_edges[edge_ptr[r] as usize..edge_ptr[r + 1] as usize] {
+                if re.other != NO_SLOT {
+                    let k = re.other as usize - lo;
+                    hits[k] = hits[k].saturating_add(1);
+                }
+            }
+            hits.iter().all(|&h| h == 1)
+        });
         let ntets = tets.len();
         let tet_const = tets
             .iter()
@@ -244,6 +270,7 @@ impl Assembly {
             row_tets,
             tet_pre: vec![TetRowData::default(); ntets],
             row_constrained: constrained.to_vec(),
+            edges_cover,
             groups,
         }
     }
@@ -349,9 +376,14 @@ impl Assembly {
         let (x, v) = (inp.x, inp.v);
         let h2 = h * h;
         let m = inp.mass[r];
-        out.fill(DMat3::ZERO);
+        let constrained = self.row_constrained[r];
+        // with `edges_cover` each off-diagonal block is written by its one edge below
+        let cover = self.edges_cover && !constrained;
+        if !cover {
+            out.fill(DMat3::ZERO);
+        }
         out[diag] = DMat3::from_diagonal(DVec3::splat(m + h * inp.global_damping * m));
-        if self.row_constrained[r] {
+        if constrained {
             *rhs = DVec3::ZERO;
             return;
         }
@@ -386,7 +418,12 @@ impl Assembly {
             f += fe;
             out[diag] += a;
             let dv = if re.other != NO_SLOT {
-                out[(re.other - first) as usize] -= a;
+                let o = &mut out[(re.other - first) as usize];
+                if cover {
+                    *o = -a;
+                } else {
+                    *o -= a;
+                }
                 v[me] - v[other]
             } else {
                 v[me]

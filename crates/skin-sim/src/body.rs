@@ -905,6 +905,12 @@ mod tests {
         body.external_force[0] = DVec3::new(0.3, 0.0, 0.0);
         let h = 1.0 / 60.0;
         body.global_volume_forces(h);
+        // every block is written: none is left from before (the rows are not cleared first)
+        assert!(body.assembly.edges_cover(), "the rows skip their clearing");
+        body.system
+            .matrix
+            .blocks
+            .fill(DMat3::from_diagonal(DVec3::splat(f64::NAN)));
         body.assemble(h);
         // the reference
         let m = &body.material;
@@ -1027,6 +1033,85 @@ mod tests {
                     "blocks ({l}, {c}) and ({c}, {l})"
                 );
             }
+        }
+    }
+
+    /// A pattern with a slot no edge covers (here an extra pair of two free rows): the rows
+    /// are cleared before they are summed, so the extra slot is zero and every other block
+    /// is the covering assembly's, bit for bit, even over a poisoned system.
+    #[test]
+    fn assembly_clears_rows_whose_slots_edges_do_not_cover() {
+        let (mut body, ids) = tube_body(16, 12);
+        squeeze(&mut body, &ids);
+        let h = 1.0 / 60.0;
+        body.global_volume_forces(h);
+        body.assemble(h);
+        let pattern = body.system.pattern().clone();
+        let n = pattern.n();
+        let (a, b) = (0..n as u32)
+            .flat_map(|a| (0..n as u32).map(move |b| (a, b)))
+            .find(|&(a, b)| {
+                a < b
+                    && !body.constrained[a as usize]
+                    && !body.constrained[b as usize]
+                    && pattern.slot(a, b).is_none()
+            })
+            .expect("two free rows not coupled");
+        let mut pairs = vec![(a, b)];
+        for r in 0..n {
+            let (lo, hi) = pattern.row_range(r);
+            pairs.extend((lo..hi).map(|s| (r as u32, pattern.col(s))));
+        }
+        let wide = Arc::new(BlockPattern::symmetric(n, pairs));
+        let mut local = vec![NONE; body.x.len()];
+        for (k, &g) in body.dofs.iter().enumerate() {
+            local[g as usize] = k as u32;
+        }
+        let (edges, tets) = body.assembly.elements();
+        let mut assembly = Assembly::new(
+            &wide,
+            &local,
+            &body.constrained,
+            edges.to_vec(),
+            tets.to_vec(),
+        );
+        assert!(!assembly.edges_cover());
+        let mut sys = ImplicitSystem::new(wide.clone());
+        sys.matrix
+            .blocks
+            .fill(DMat3::from_diagonal(DVec3::splat(f64::NAN)));
+        let m = &body.material;
+        let inputs = RowInputs {
+            dofs: &body.dofs,
+            mass: &body.local_mass,
+            x: &body.x,
+            v: &body.v,
+            external: &body.external_force,
+            grad: &body.grad,
+            gravity: DVec3::ZERO,
+            global_damping: m.global_damping,
+            edge_damping: m.edge_damping,
+            volume_damping: m.volume_damping,
+        };
+        sys.set_step_size(h);
+        assembly.assemble(&mut sys, h, &inputs);
+        // `+ 0` maps −0 to +0: a block one assembly wrote as −a and the other as 0 − a
+        let bits = |m: DMat3| (m + DMat3::ZERO).to_cols_array().map(f64::to_bits);
+        for r in 0..n {
+            let (lo, hi) = wide.row_range(r);
+            for s in lo..hi {
+                let c = wide.col(s);
+                let got = sys.matrix.blocks[s];
+                match pattern.slot(r as u32, c) {
+                    Some(t) => assert_eq!(
+                        bits(got),
+                        bits(body.system.matrix.blocks[t]),
+                        "row {r} column {c}"
+                    ),
+                    None => assert_eq!(got, DMat3::ZERO, "the extra slot ({r}, {c})"),
+                }
+            }
+            assert_eq!(sys.rhs[r], body.system.rhs[r], "right-hand side {r}");
         }
     }
 
