@@ -1081,6 +1081,7 @@ mod tests {
             .blocks
             .fill(DMat3::from_diagonal(DVec3::splat(f64::NAN)));
         let m = &body.material;
+        assert!(!m.gravity, "the inputs below leave gravity out");
         let inputs = RowInputs {
             dofs: &body.dofs,
             mass: &body.local_mass,
