@@ -399,6 +399,11 @@ impl Assembly {
             let d = x[i] - x[j];
             let len = d.length();
             if len <= f64::MIN_POSITIVE {
+                // no force and no block (as `edge_kernel`); with `cover` its slot must still
+                // be written, since the row was not cleared
+                if cover && re.other != NO_SLOT {
+                    out[(re.other - first) as usize] = DMat3::ZERO;
+                }
                 continue;
             }
             let inv_len = 1.0 / len;

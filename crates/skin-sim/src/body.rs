@@ -872,7 +872,8 @@ mod tests {
     /// The parallel assembly equals a plain serial loop over the elements through
     /// `ImplicitSystem`'s `add_*` methods: free rows' blocks and right-hand side to 1e-12 of
     /// their scale, constrained rows their mass block only. On a tube with an active region,
-    /// moving, perturbed, under gravity, external forces and the whole-object volume force.
+    /// moving, perturbed, under gravity, external forces and the whole-object volume force,
+    /// with one edge collapsed to a point, over a system poisoned with NaN.
     #[test]
     fn assembly_matches_a_plain_element_loop() {
         use crate::forces::{edge_kernel, outer, tet_volume_force_gradient};
@@ -903,6 +904,22 @@ mod tests {
             body.external_force[i] = DVec3::new(0.0, 0.1 * w, 0.05);
         }
         body.external_force[0] = DVec3::new(0.3, 0.0, 0.0);
+        // one edge of two free ends collapsed to a point: no force and no block of its own
+        let free = |g: u32| {
+            body.dofs
+                .iter()
+                .position(|&d| d == g)
+                .is_some_and(|l| !body.constrained[l])
+        };
+        let collapsed = {
+            let (edges, _) = body.assembly.elements();
+            let e = edges
+                .iter()
+                .find(|e| free(e.v[0]) && free(e.v[1]))
+                .expect("an edge of two free vertices");
+            e.v
+        };
+        body.x[collapsed[1] as usize] = body.x[collapsed[0] as usize];
         let h = 1.0 / 60.0;
         body.global_volume_forces(h);
         // every block is written: none is left from before (the rows are not cleared first)
@@ -910,7 +927,7 @@ mod tests {
         body.system
             .matrix
             .blocks
-            .fill(DMat3::from_diagonal(DVec3::splat(f64::NAN)));
+            .fill(DMat3::from_cols_array(&[f64::NAN; 9]));
         body.assemble(h);
         // the reference
         let m = &body.material;
@@ -974,7 +991,16 @@ mod tests {
                 }
             }
         }
-        let max_abs = |m: &DMat3| m.to_cols_array().iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        // (infinite for a block with a NaN: a slot left unwritten keeps the poison)
+        let max_abs = |m: &DMat3| {
+            m.to_cols_array().iter().fold(0.0f64, |a, x| {
+                if x.is_nan() {
+                    f64::INFINITY
+                } else {
+                    a.max(x.abs())
+                }
+            })
+        };
         let scale = sys.matrix.blocks.iter().map(max_abs).fold(0.0, f64::max);
         let rscale = sys.rhs.iter().map(|r| r.length()).fold(0.0, f64::max);
         let (mut free, mut fixed) = (0, 0);
