@@ -6,7 +6,8 @@
 //! preconditioned, constraint-filtered CG after Baraff–Witkin 1998, and a faer sparse
 //! Cholesky),
 //! [`implicit`] (assembly of the implicit-Euler system `(M − h·D − h²·K)·Δv = h·(f + h·K·v)`),
-//! [`gather`] (an element's vertex values without a stack copy), and [`awake`] (keeping rayon's other worker awake through a step's short serial sections).
+//! [`gather`] (an element's vertex values without a stack copy), and [`awake`] (keeping
+//! rayon's other worker awake through a step's short serial sections).
 //!
 //! What it is not: a general linear-algebra library or a physics engine. It knows nothing of
 //! tissue or cloth.

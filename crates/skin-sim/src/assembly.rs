@@ -289,7 +289,7 @@ impl Assembly {
             if t.k == 0.0 {
                 return;
             }
-            let p = crate::forces::gather4(x, &t.v);
+            let p = snug_numerics::gather::gather4(x, &t.v);
             let (e1, e2, e3) = (p[1] - p[0], p[2] - p[0], p[3] - p[0]);
             let (g1, g2, g3) = (e2.cross(e3), e3.cross(e1), e1.cross(e2));
             let g = [-(g1 + g2 + g3), g1, g2, g3];

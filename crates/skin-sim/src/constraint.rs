@@ -17,10 +17,11 @@
 //! (about 12 tets per column of two free vertices) and the sweeps only trade violation between
 //! neighbours (docs/model.md, "Convergence").
 
-use crate::forces::{gather4, tet_volume, tet_volume_gradient};
+use crate::forces::{tet_volume, tet_volume_gradient};
 use glam::DVec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use snug_numerics::gather::gather4;
 
 /// Below this many tets the entry volumes are computed serially.
 pub(crate) const PAR_MIN: usize = 4096;

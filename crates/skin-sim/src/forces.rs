@@ -13,6 +13,7 @@
 //!   second-derivative term `(V − V₀)·∂²V/∂x²` (indefinite, zero mean) is dropped.
 
 use glam::{DMat3, DVec3};
+use snug_numerics::gather::gather3;
 
 /// Outer product `a bᵀ`.
 #[inline]
@@ -131,8 +132,6 @@ pub fn edge_kernel(
 pub fn tet_volume(x: &[DVec3; 4]) -> f64 {
     (x[1] - x[0]).dot((x[2] - x[0]).cross(x[3] - x[0])) * SIXTH
 }
-
-pub(crate) use snug_numerics::gather::{gather3, gather4};
 
 /// `1/6` (rounded), so that the volume kernels multiply instead of divide.
 const SIXTH: f64 = 1.0 / 6.0;

@@ -28,9 +28,10 @@ use crate::constraint::{
     LambdaSolve, ProjectionStats, ProjectionWorkspace, project_tet, project_volumes_with, stalled,
     violated_bound, violation_units,
 };
-use crate::forces::{gather4, tet_volume};
+use crate::forces::tet_volume;
 use glam::DVec3;
 use rayon::prelude::*;
+use snug_numerics::gather::gather4;
 
 /// Below this many tets the two parts run one after the other on the calling thread (same
 /// result).
