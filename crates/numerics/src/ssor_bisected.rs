@@ -13,15 +13,18 @@
 //! `D̃ = D/ω`, `U = Lᵀ`. Eisenstat's trick gives `Â·p = t + (D̃ + L)⁻¹·(p − (2 − ω)·D̃·t)`,
 //! `t = (D̃ + U)⁻¹·p`: per iteration one backward sweep (the separator, then the two halves
 //! at once, which then read only the separator's finished rows) and one forward sweep (the
-//! two halves at once, then the separator, which reads both). The separator's sweeps run
-//! inside the halves' `rayon::join`, not between joins: the first closure sweeps the
-//! separator backward and hands its rows to the second through a [`Handoff`] before going on
-//! with half 0; going forward, it hands half 0's rows next to the separator to the second,
-//! which sweeps the separator after half 1. A serial sweep between the joins let the other
-//! worker fall asleep twice per iteration, which cost more than the separator's work. (The
-//! set-up's one forward sweep per solve still sweeps the separator after the join.) The
-//! waits cannot hang: only a join's second closure waits, on the first, which runs first on
-//! the calling thread and never enters rayon itself.
+//! two halves at once, then the separator, which reads both). Both sweeps of an iteration
+//! run in one `rayon::join`, each thread sweeping its half backward and then forward (a
+//! forward row reads the backward sweep's `t` and `ĉ` of its own row only), and the
+//! separator's sweeps run inside it too: the first closure sweeps the separator backward and
+//! hands its `t` and `ĉ` to the second through a [`Handoff`], sweeps half 0 backward and
+//! forward, and hands half 0's rows next to the separator to the second, which sweeps half 1
+//! both ways and then the separator forward. A serial sweep between joins let the other
+//! worker fall asleep twice per iteration, which cost more than the separator's work; with
+//! the two sweeps in one join an iteration has two joins (the sweeps, then the vector
+//! update) instead of three. (The set-up's one forward sweep per solve still sweeps the
+//! separator after the join.) The waits cannot hang: only a join's second closure waits, on
+//! the first, which runs first on the calling thread and never enters rayon itself.
 //!
 //! Until session 14 the halves were split with no separator and the blocks coupling them
 //! were left out of `P` (block Jacobi between the halves): on the skin bench's arm and torso
@@ -642,7 +645,8 @@ fn solve_in_pool(
     ws.bis.update(&a.pattern, constrained);
     let nf = ws.bis.row.len();
     let split = ws.bis.split;
-    ws.hand_t.resize(nf - ws.bis.sep);
+    // the separator's `t` and `ĉ` (rows `k` and `nsep + k`)
+    ws.hand_t.resize(2 * (nf - ws.bis.sep));
     ws.hand_u.resize(ws.bis.half0_boundary.len());
     let v = &mut ws.v;
     // every vector but `x` is written before it is read
@@ -797,35 +801,7 @@ impl RoundContext<'_> {
             pinv: self.pinv,
             pf: Prefetch::new(),
         });
-        // t = (D̃ + U)⁻¹ c (after c ← z + β c when `beta` is given): the separator first,
-        // then the two halves at once. The calling thread sweeps the separator, hands its `t`
-        // over and goes on with half 0; half 1 waits for the hand-off.
         let (hand_t, hand_u) = (self.hand_t, self.hand_u);
-        let backward = |c: &mut [DVec3], z: &[DVec3], beta: Option<f64>, t: &mut [DVec3]| {
-            let (c01, cs) = c.split_at_mut(sep);
-            let (z01, zs) = z.split_at(sep);
-            let (t01, ts) = t.split_at_mut(sep);
-            let (c0, c1) = c01.split_at_mut(split);
-            let (z0, z1) = z01.split_at(split);
-            let (t0, t1) = t01.split_at_mut(split);
-            hand_t.close();
-            both(
-                large,
-                || {
-                    let _opened = hand_t.open_on_drop();
-                    parts[2].upper_separator(cs, zs, beta, ts);
-                    for (k, &v) in ts.iter().enumerate() {
-                        hand_t.put(k, v);
-                    }
-                    hand_t.open();
-                    parts[0].upper(c0, z0, beta, t0, |k| ts[k]);
-                },
-                || {
-                    hand_t.wait();
-                    parts[1].upper(c1, z1, beta, t1, |k| hand_t.get(k));
-                },
-            );
-        };
         let energy = |y: &[DVec3]| -> f64 { (0..nf).map(|q| y[q].dot(dg[q] * y[q])).sum() };
         // δ0 = (Sb)ᵀ P⁻¹ (Sb) = b̂ᵀ D̃ b̂, b̂ = (D̃ + L)⁻¹ Sb (into `u`, free until the loop),
         // and r̂ = (D̃ + L)⁻¹ S(b − A·dv), in one pair of sweeps; ĉ = D̃ r̂. CG runs on
@@ -886,15 +862,27 @@ impl RoundContext<'_> {
         let mut beta = None;
         let mut it = 0;
         while delta > stop && it < max_iterations {
-            backward(c, z, beta, t);
-            // u = (D̃ + L)⁻¹ (ĉ − (2 − ω) D̃ t): the two halves at once, then the separator
-            // (on the thread of half 1, once half 0 has handed over its rows next to it);
-            // q̂ = t + u; ĉᵀq̂
+            // One join per iteration for both sweeps, each thread running its half's backward
+            // sweep and then its forward sweep (a forward row needs the backward sweep's `t`
+            // and `ĉ` of its own row only):
+            // - backward, t = (D̃ + U)⁻¹ ĉ after ĉ ← z + β ĉ when `beta` is given: the
+            //   separator first, on the calling thread, which hands its `t` and `ĉ` over and goes
+            //   on with half 0; half 1 waits for the hand-off;
+            // - forward, u = (D̃ + L)⁻¹ (ĉ − (2 − ω) D̃ t): each half right after its backward
+            //   sweep, then the separator on the thread of half 1, once half 0 has handed over
+            //   its rows next to it; q̂ = t + u; ĉᵀq̂.
+            let nsep = nf - sep;
             let cq = {
-                let (tt, cc) = (&*t, &*c);
+                let (c01, cs) = c.split_at_mut(sep);
+                let (z01, zs) = z.split_at(sep);
+                let (t01, ts) = t.split_at_mut(sep);
                 let (u01, us) = u.split_at_mut(sep);
+                let (c0, c1) = c01.split_at_mut(split);
+                let (z0, z1) = z01.split_at(split);
+                let (t0, t1) = t01.split_at_mut(split);
                 let (u0, u1) = u01.split_at_mut(split);
-                let sweep = |h: usize, us: &mut [DVec3]| -> f64 {
+                // the forward sweep of half `h` (`cc`, `tt`, `us`: its rows)
+                let sweep = |h: usize, cc: &[DVec3], tt: &[DVec3], us: &mut [DVec3]| -> f64 {
                     let hf = parts[h];
                     let mut cq = 0.0;
                     let off = hf.off;
@@ -906,22 +894,24 @@ impl RoundContext<'_> {
                                 .prefetch(hf.pf, ahead[0] as usize, ahead[1] as usize);
                         }
                         let s = hf.seg[q];
-                        let mut acc = cc[q] - w2 * (dg[q] * tt[q]);
+                        let mut acc = cc[o] - w2 * (dg[q] * tt[o]);
                         hf.blocks
                             .each(s[0] as usize, s[1] as usize, hf.col, |m, c| {
                                 acc -= m * us[c - off];
                             });
                         us[o] = hf.pinv[q] * acc;
-                        cq += cc[q].dot(tt[q] + us[o]);
+                        cq += cc[o].dot(tt[o] + us[o]);
                     }
                     cq
                 };
+                // the separator's forward sweep (its `t` and `ĉ` through the hand-off)
                 let separator = |u1: &[DVec3], us: &mut [DVec3]| -> f64 {
                     let sp = parts[2];
                     let mut cq = 0.0;
                     for (o, q) in (sep..nf).enumerate() {
                         let s = sp.seg[q];
-                        let mut acc = cc[q] - w2 * (dg[q] * tt[q]);
+                        let (cc, tt) = (hand_t.get(nsep + o), hand_t.get(o));
+                        let mut acc = cc - w2 * (dg[q] * tt);
                         sp.blocks
                             .each(s[0] as usize, s[1] as usize, sp.col, |m, c| {
                                 acc -= m * hand_u.get(c);
@@ -935,16 +925,25 @@ impl RoundContext<'_> {
                                 acc -= m * us[c - sep];
                             });
                         us[o] = sp.pinv[q] * acc;
-                        cq += cc[q].dot(tt[q] + us[o]);
+                        cq += cc.dot(tt + us[o]);
                     }
                     cq
                 };
+                hand_t.close();
                 hand_u.close();
                 let (a0, (a1, a2)) = both(
                     large,
                     || {
-                        let _opened = hand_u.open_on_drop();
-                        let a0 = sweep(0, u0);
+                        let _opened_t = hand_t.open_on_drop();
+                        let _opened_u = hand_u.open_on_drop();
+                        parts[2].upper_separator(cs, zs, beta, ts);
+                        for (k, (&tv, &cv)) in ts.iter().zip(cs.iter()).enumerate() {
+                            hand_t.put(k, tv);
+                            hand_t.put(nsep + k, cv);
+                        }
+                        hand_t.open();
+                        parts[0].upper(c0, z0, beta, t0, |k| ts[k]);
+                        let a0 = sweep(0, c0, t0, u0);
                         for (k, &q) in bis.half0_boundary.iter().enumerate() {
                             hand_u.put(k, u0[q as usize]);
                         }
@@ -952,7 +951,9 @@ impl RoundContext<'_> {
                         a0
                     },
                     || {
-                        let a1 = sweep(1, u1);
+                        hand_t.wait();
+                        parts[1].upper(c1, z1, beta, t1, |k| hand_t.get(k));
+                        let a1 = sweep(1, c1, t1, u1);
                         hand_u.wait();
                         (a1, separator(u1, us))
                     },
