@@ -269,7 +269,9 @@ pub(crate) struct BisectedWorkspace {
     dg: Vec<DMat3>,
     /// The off-diagonal free blocks in sweep order, rounded to `f32` (mixed precision only).
     packed: Vec<Mat3>,
-    /// The separator's `t`, handed from the thread that sweeps it to the other half's.
+    /// The separator's `t` (rows `k`) and `ĉ` (rows `nsep + k`), handed from the thread that
+    /// sweeps it backward to the other, which sweeps its half with `t` and the separator
+    /// forward with both.
     hand_t: Handoff,
     /// Half 0's `u` on `Bisection::half0_boundary`, handed to the thread that sweeps the
     /// separator after half 1.
@@ -500,8 +502,8 @@ impl<B: SweepBlocks> Half<'_, B> {
     }
 }
 
-/// Values one thread hands the other in the middle of a sweep (the few rows of its part that
-/// the other's rows read), as the bits of their coordinates, with a flag: the writer stores
+/// Values one thread hands the other in the middle of an iteration's sweeps (the few rows of
+/// its part that the other's rows read), as the bits of their coordinates, with a flag: the writer stores
 /// the values and then opens the flag (release), the reader waits for it (acquire) and
 /// loads them. Only the reader of a `rayon::join`'s second closure waits, and only on its
 /// first: that one runs first on the calling thread, and the second either runs after it
