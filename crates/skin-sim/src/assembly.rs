@@ -240,12 +240,14 @@ impl Assembly {
         if let Some(last) = groups.last_mut() {
             *last = n as u32;
         }
+        let mut hits: Vec<u8> = Vec::new();
         let edges_cover = (0..n).all(|r| {
             if constrained[r] {
                 return true;
             }
             let (lo, hi) = pattern.row_range(r);
-            let mut hits = vec![0u8; hi - lo];
+            hits.clear();
+            hits.resize(hi - lo, 0);
             hits[pattern.diag_slot(r) - lo] = 1;
             for re in &row_edges[edge_ptr[r] as usize..edge_ptr[r + 1] as usize] {
                 if re.other != NO_SLOT {
