@@ -2,6 +2,7 @@
 //! constraint, and what coupling needs (skin surface, velocity changes, external forces).
 
 use crate::assembly::{Assembly, EdgeSpring, RowInputs, TetSpring};
+use crate::bulge::{BulgeUpdate, BulgeWeights};
 use crate::constraint::ProjectionStats;
 use crate::error::SkinError;
 use crate::forces::tet_volume;
@@ -13,8 +14,6 @@ use snug_numerics::gather::gather4;
 use snug_numerics::implicit::{ImplicitSystem, LinearSolver};
 use snug_numerics::solve::{CgSettings, Preconditioner};
 use snug_numerics::sparse::BlockPattern;
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -43,21 +42,6 @@ pub struct SkinStepStats {
 /// at least this many tets left their range (the skin bench's squeeze: about 2,500), else
 /// serially in tet order (the coupled scenes: a few dozen).
 const SPLIT_MIN_VIOLATING: usize = 256;
-
-/// A Dijkstra queue entry of the bulge weights: (distance, vertex), min-heap order.
-#[derive(Debug, PartialEq)]
-struct Item(f64, u32);
-impl Eq for Item {}
-impl PartialOrd for Item {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Item {
-    fn cmp(&self, o: &Self) -> Ordering {
-        o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
-    }
-}
 
 /// The tissue engine. Positions and velocities are public flat arrays (SoA), indexed like
 /// [`TissueMesh::positions`]; coupling may write `v` (velocity changes) between steps.
@@ -90,15 +74,9 @@ pub struct SkinBody {
     boundary: Vec<[u32; 3]>,
     rest_volume: f64,
     global_k: f64,
-    /// boundary-surface adjacency (CSR over global ids) for the bulge weights
-    adj_ptr: Vec<u32>,
-    adj: Vec<u32>,
-    weights: Vec<f64>,
-    dist: Vec<f64>,
-    heap: BinaryHeap<Item>,
-    /// The deformed surface vertices that seeded `weights` (in discovery order; `None`
-    /// before the first step), and this step's (scratch).
-    bulge_seeds: Option<Vec<u32>>,
+    /// The bulge weights over the boundary surface, kept between steps.
+    bulge: BulgeWeights,
+    /// This step's deformed boundary vertices, in discovery order (scratch).
     seeds_now: Vec<u32>,
     /// The vertices of `boundary`, each once, in order of first appearance.
     boundary_vertices: Vec<u32>,
@@ -275,24 +253,7 @@ impl SkinBody {
             k = e;
         }
         let rest_volume = crate::forces::enclosed_volume(&mesh.positions, &boundary);
-        // adjacency over boundary vertices (for bulge weights)
-        let mut nbrs: Vec<(u32, u32)> = Vec::with_capacity(boundary.len() * 6);
-        for f in &boundary {
-            for (a, b) in [(0, 1), (1, 2), (2, 0)] {
-                nbrs.push((f[a], f[b]));
-                nbrs.push((f[b], f[a]));
-            }
-        }
-        nbrs.sort_unstable();
-        nbrs.dedup();
-        let mut adj_ptr = vec![0u32; n + 1];
-        for &(a, _) in &nbrs {
-            adj_ptr[a as usize + 1] += 1;
-        }
-        for i in 0..n {
-            adj_ptr[i + 1] += adj_ptr[i];
-        }
-        let adj: Vec<u32> = nbrs.iter().map(|&(_, b)| b).collect();
+        let bulge = BulgeWeights::new(&mesh.positions, &boundary, material.bulge_radius);
         let x = mesh.positions.clone();
         let boundary_vertices = {
             let mut seen = vec![false; n];
@@ -328,12 +289,7 @@ impl SkinBody {
             tet_rest,
             boundary,
             rest_volume,
-            adj_ptr,
-            adj,
-            weights: vec![0.0; n],
-            dist: vec![f64::INFINITY; n],
-            heap: BinaryHeap::with_capacity(n),
-            bulge_seeds: None,
+            bulge,
             seeds_now: Vec::new(),
             boundary_vertices,
             grad: vec![DVec3::ZERO; n],
@@ -442,7 +398,7 @@ impl SkinBody {
     /// Current bulge-region weights `w_i` of the whole-object volume force.
     #[must_use]
     pub fn bulge_weights(&self) -> &[f64] {
-        &self.weights
+        self.bulge.weights()
     }
 
     /// Adds `dv` to a vertex's velocity (ignored for fixed vertices).
@@ -502,12 +458,10 @@ impl SkinBody {
     /// Weights of the whole-object volume force: 1 at deformed skin vertices, falling to 0 at
     /// geodesic (edge-path) distance `bulge_radius` (Hong et al. 2006). The distances are
     /// measured on the rest shape, so the weights depend only on which vertices are deformed:
-    /// when that set (in discovery order) is the last step's, the last weights are kept
-    /// (the same numbers bit for bit) and the Dijkstra search is skipped.
-    fn update_bulge_weights(&mut self) {
-        let r = self.material.bulge_radius;
+    /// [`BulgeWeights::update`] keeps them when that set (in discovery order) is the last
+    /// step's and searches again only around the vertices that joined or left it.
+    fn update_bulge_weights(&mut self) -> BulgeUpdate {
         let thr = self.material.bulge_threshold;
-        // seeds in discovery order (each once)
         let seeds = &mut self.seeds_now;
         seeds.clear();
         let thr2 = thr * thr;
@@ -515,40 +469,7 @@ impl SkinBody {
             let iu = i as usize;
             self.x[iu].distance_squared(self.mesh.positions[iu]) > thr2
         }));
-        if self.bulge_seeds.as_ref() == Some(&*seeds) {
-            return;
-        }
-        self.weights.fill(0.0);
-        self.dist.fill(f64::INFINITY);
-        let heap = &mut self.heap;
-        heap.clear();
-        for &i in seeds.iter() {
-            self.dist[i as usize] = 0.0;
-            heap.push(Item(0.0, i));
-        }
-        while let Some(Item(d, i)) = heap.pop() {
-            let iu = i as usize;
-            if d > self.dist[iu] {
-                continue;
-            }
-            let s = d / r;
-            self.weights[iu] = (1.0 - s * s).powi(2);
-            for k in self.adj_ptr[iu]..self.adj_ptr[iu + 1] {
-                let j = self.adj[k as usize] as usize;
-                let nd = d + self.mesh.positions[iu].distance(self.mesh.positions[j]);
-                if nd < r && nd < self.dist[j] {
-                    self.dist[j] = nd;
-                    heap.push(Item(nd, j as u32));
-                }
-            }
-        }
-        match &mut self.bulge_seeds {
-            Some(prev) => {
-                prev.clear();
-                prev.extend_from_slice(seeds);
-            }
-            None => self.bulge_seeds = Some(seeds.clone()),
-        }
+        self.bulge.update(seeds)
     }
 
     /// Whole-object volume force (eqs. 1, 4, 5) with bulge weights into `self.grad`
@@ -567,17 +488,16 @@ impl SkinBody {
         }
         self.update_bulge_weights();
         let kv = self.global_k / (self.rest_volume * self.rest_volume);
+        let weights = self.bulge.weights();
         let lambda: f64 = (0..self.grad.len())
             .filter(|&i| self.inv_mass[i] > 0.0)
-            .map(|i| {
-                self.weights[i] * self.weights[i] * self.grad[i].length_squared() * self.inv_mass[i]
-            })
+            .map(|i| weights[i] * weights[i] * self.grad[i].length_squared() * self.inv_mass[i])
             .sum::<f64>()
             * kv;
         let s = -kv * (vol - self.rest_volume) / (1.0 + h * h * lambda);
         for i in 0..self.grad.len() {
             self.grad[i] = if self.inv_mass[i] > 0.0 {
-                s * self.weights[i] * self.grad[i]
+                s * weights[i] * self.grad[i]
             } else {
                 DVec3::ZERO
             };
@@ -839,34 +759,32 @@ mod tests {
         })
     }
 
-    /// The bulge weights kept from the last step (deformed set unchanged) and the ones
-    /// searched afresh are the same numbers, over steps where the deformed set grows, stays
-    /// and shrinks (the band is released half way), and the cache is used on some steps.
+    /// The bulge weights kept from the last step (deformed set unchanged), patched around the
+    /// vertices that joined or left the deformed set, and searched afresh are the same
+    /// numbers, over steps where the deformed set grows, stays and shrinks (the band is
+    /// released half way); each kind of update happens.
     #[test]
     fn kept_bulge_weights_equal_a_fresh_search() {
         let (mut body, ids) = tube_body(24, 16);
-        let (mut kept, mut searched) = (0, 0);
+        let mut counts = [0usize; 3];
         for step in 0..40 {
             body.external_force.fill(DVec3::ZERO);
             if step < 20 {
                 squeeze(&mut body, &ids);
             }
-            // at this step's positions: the weights with the cache, then a search from scratch
-            let before = body.bulge_seeds.clone();
-            body.update_bulge_weights();
-            if before.is_some() && before == body.bulge_seeds {
-                kept += 1;
-            } else {
-                searched += 1;
-            }
-            let cached: Vec<u64> = body.weights.iter().map(|w| w.to_bits()).collect();
-            body.bulge_seeds = None;
-            body.update_bulge_weights();
-            let fresh: Vec<u64> = body.weights.iter().map(|w| w.to_bits()).collect();
-            assert_eq!(cached, fresh, "step {step}");
+            // at this step's positions: the weights kept across steps, then a fresh search
+            let how = body.update_bulge_weights();
+            counts[how as usize] += 1;
+            let kept: Vec<u64> = body.bulge_weights().iter().map(|w| w.to_bits()).collect();
+            let mut fresh = body.bulge.clone();
+            fresh.forget();
+            assert_eq!(fresh.update(&body.seeds_now), BulgeUpdate::Searched);
+            let fresh: Vec<u64> = fresh.weights().iter().map(|w| w.to_bits()).collect();
+            assert_eq!(kept, fresh, "step {step} ({how:?})");
             body.step(1.0 / 60.0).expect("step");
         }
-        assert!(kept > 0 && searched > 1, "kept {kept}, searched {searched}");
+        // Kept, Patched, Searched
+        assert!(counts.iter().all(|&c| c > 0), "{counts:?}");
     }
 
     /// The parallel assembly equals a plain serial loop over the elements through

@@ -24,6 +24,7 @@
 
 mod assembly;
 pub mod body;
+mod bulge;
 pub mod constraint;
 pub mod error;
 pub mod forces;
