@@ -458,8 +458,9 @@ impl SkinBody {
     /// Weights of the whole-object volume force: 1 at deformed skin vertices, falling to 0 at
     /// geodesic (edge-path) distance `bulge_radius` (Hong et al. 2006). The distances are
     /// measured on the rest shape, so the weights depend only on which vertices are deformed:
-    /// [`BulgeWeights::update`] keeps them when that set (in discovery order) is the last
-    /// step's and searches again only around the vertices that joined or left it.
+    /// [`BulgeWeights::update`] keeps them when that set is the last step's, searches again
+    /// only around the vertices that joined or left it, or, when more than a quarter of it
+    /// changed, searches the whole surface (the same numbers in every case).
     fn update_bulge_weights(&mut self) -> BulgeUpdate {
         let thr = self.material.bulge_threshold;
         let seeds = &mut self.seeds_now;
@@ -783,8 +784,11 @@ mod tests {
             assert_eq!(kept, fresh, "step {step} ({how:?})");
             body.step(1.0 / 60.0).expect("step");
         }
-        // Kept, Patched, Searched
-        assert!(counts.iter().all(|&c| c > 0), "{counts:?}");
+        // Kept, Patched, Searched (the first call always searches)
+        assert!(
+            counts[0] > 0 && counts[1] > 0 && counts[2] > 1,
+            "{counts:?}"
+        );
     }
 
     /// The parallel assembly equals a plain serial loop over the elements through

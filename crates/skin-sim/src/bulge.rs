@@ -2,19 +2,20 @@
 //! skin vertices (the seeds), falling to 0 at geodesic (edge-path) distance `radius` on the
 //! rest shape, `w = (1 − (d/r)²)²`.
 //!
-//! The distance of a vertex is the smallest float sum over the edge paths from any seed,
-//! `D(u) = min_p fl(D(p) + |x_u − x_p|)` over its neighbours `p` (path sums below `radius`
-//! only). Because adding a non-negative length never decreases a float, every correct
-//! shortest-path search computes these very numbers, whatever order it relaxes edges in.
-//! [`BulgeWeights::update`] uses that:
+//! The distance `D(u)` of a vertex is the minimum, over the edge paths from any seed, of the
+//! path's left-to-right float sum of edge lengths (sums below `radius` only; none: no
+//! weight). Float addition of a length `l ≥ 0` never lowers a value (`fl(a + l) ≥ a`) and
+//! keeps order (`a ≤ b ⇒ fl(a + l) ≤ fl(b + l)`), so every correct shortest-path search gives
+//! that minimum, whatever order it relaxes the edges in. [`BulgeWeights::update`] uses that:
 //! - the same seed list as last time keeps the weights;
-//! - a few seeds added or removed search again only the vertices within `radius` of them (the
-//!   others' distances cannot change: no path shorter than `radius` joins them to a changed
-//!   seed), starting from the kept distances of their neighbours outside;
+//! - when a few seeds joined or left the list, only the vertices nearer than `radius` to one
+//!   of those are searched again, starting from the kept distances of their neighbours
+//!   outside (a vertex farther from every changed seed keeps its distance: no path from a
+//!   changed seed reaches it below `radius`);
 //! - otherwise (the first call, or many changed seeds) Dijkstra runs over the whole surface.
 //!
 //! All three give the same weights bit for bit (tested against a fresh search over random
-//! changes of the seed set).
+//! sequences of seed lists).
 
 use glam::DVec3;
 use std::cmp::Ordering;
@@ -46,9 +47,11 @@ pub(crate) enum BulgeUpdate {
     Searched,
 }
 
-/// A full search replaces the patch when more than this fraction of the seeds changed (the
-/// patch searches the changed seeds' surroundings twice).
-const PATCH_MAX_CHANGED: f64 = 0.25;
+/// A full search replaces the patch when the seeds that joined plus those that left outnumber
+/// this share of the longer of the old and new lists (the patch searches the changed seeds'
+/// surroundings twice, so for many it costs more). It sets only the cost: the weights are the
+/// same either way.
+const PATCH_MAX_CHANGED_PER: usize = 4;
 
 /// Bulge weights over a surface graph, kept between calls (module docs).
 #[derive(Clone, Debug)]
@@ -68,9 +71,10 @@ pub(crate) struct BulgeWeights {
     reach: Vec<f64>,
     /// Vertices with a finite `reach` (to reset it).
     region: Vec<u32>,
-    /// The changed seeds (scratch), and a per-vertex mark of this call's seeds.
+    /// The changed seeds (scratch).
     changed: Vec<u32>,
-    mark: Vec<u32>,
+    /// Per vertex, `stamp` if it is one of this call's seeds.
+    in_seeds_now: Vec<u32>,
     stamp: u32,
     heap: BinaryHeap<Item>,
 }
@@ -112,7 +116,7 @@ impl BulgeWeights {
             reach: vec![f64::INFINITY; n],
             region: Vec::new(),
             changed: Vec::new(),
-            mark: vec![0; n],
+            in_seeds_now: vec![0; n],
             stamp: 0,
             heap: BinaryHeap::with_capacity(n),
         }
@@ -129,7 +133,7 @@ impl BulgeWeights {
         self.seeds.as_deref()
     }
 
-    /// Forgets the last call's distances, so that the next call searches the whole surface.
+    /// Forgets the last call's seeds, so that the next call searches the whole surface.
     #[cfg(test)]
     pub(crate) fn forget(&mut self) {
         self.seeds = None;
@@ -149,23 +153,30 @@ impl BulgeWeights {
         // the changed seeds: new ones not seeds before, and old ones not seeds now
         self.stamp = self.stamp.wrapping_add(1);
         if self.stamp == 0 {
-            self.mark.fill(0);
+            self.in_seeds_now.fill(0);
             self.stamp = 1;
         }
         self.changed.clear();
         for &s in seeds {
-            self.mark[s as usize] = self.stamp;
+            self.in_seeds_now[s as usize] = self.stamp;
             if !self.is_seed[s as usize] {
                 self.changed.push(s);
             }
         }
         for &s in &last {
-            if self.mark[s as usize] != self.stamp {
+            if self.in_seeds_now[s as usize] != self.stamp {
                 self.changed.push(s);
             }
         }
-        let most = seeds.len().max(last.len()) as f64;
-        if self.changed.len() as f64 > PATCH_MAX_CHANGED * most {
+        if self.changed.is_empty() {
+            // the same set in another order: the same weights
+            last.clear();
+            last.extend_from_slice(seeds);
+            self.seeds = Some(last);
+            return BulgeUpdate::Kept;
+        }
+        let larger_len = seeds.len().max(last.len());
+        if PATCH_MAX_CHANGED_PER * self.changed.len() > larger_len {
             self.seeds = Some(last);
             self.search_all(seeds);
             return BulgeUpdate::Searched;
@@ -210,8 +221,11 @@ impl BulgeWeights {
         }
     }
 
-    /// Searches again the vertices within `radius` of `changed` (`is_seed` already this call's
-    /// set): only their distances can differ from the last call's.
+    /// Searches again the vertices nearer than `radius` to a seed of `changed` (`is_seed`
+    /// already this call's set), the region: only their distances can differ from the last
+    /// call's. The best path to a region vertex either lies in the region (from a seed in it,
+    /// at 0) or leaves it last at some outside vertex, whose distance is kept: each region
+    /// vertex starts from its outside neighbours, and Dijkstra then runs inside the region.
     fn patch(&mut self) {
         let r = self.radius;
         // the surroundings: distance from the changed seeds below r
@@ -253,9 +267,9 @@ impl BulgeWeights {
                 continue;
             }
             for k in self.adj_ptr[u] as usize..self.adj_ptr[u + 1] as usize {
-                let w = self.adj[k] as usize;
-                if self.reach[w] == f64::INFINITY {
-                    let nd = self.dist[w] + self.len[k];
+                let outside = self.adj[k] as usize;
+                if self.reach[outside] == f64::INFINITY {
+                    let nd = self.dist[outside] + self.len[k];
                     if nd < r && nd < self.dist[u] {
                         self.dist[u] = nd;
                     }
@@ -275,8 +289,8 @@ impl BulgeWeights {
     }
 
     /// Dijkstra from the queued vertices; with `inside`, only into vertices of finite `reach`
-    /// (a vertex outside keeps its distance: a path through the surroundings cannot shorten
-    /// it, see [`BulgeWeights::patch`]).
+    /// (a vertex outside the region keeps its distance, which is already the minimum over its
+    /// neighbours: relaxing into it could not lower it; see [`BulgeWeights::patch`]).
     fn relax_queue(&mut self, inside: bool) {
         let r = self.radius;
         while let Some(Item(d, i)) = self.heap.pop() {
@@ -335,9 +349,11 @@ mod tests {
         w.iter().map(|w| w.to_bits()).collect()
     }
 
-    /// Over random sequences of seed sets (a few seeds added or removed, reordered, cleared,
-    /// replaced), the kept and patched weights equal a fresh whole-surface search bit for
-    /// bit, and every kind of update happens.
+    /// Over random sequences of seed lists, the kept and patched weights and distances
+    /// equal a fresh whole-surface search bit for bit. The sequence reorders, adds, removes,
+    /// moves (removes and adds in one call), clears and replaces seeds, and runs a sparse
+    /// phase of a few seeds; every kind of update happens, the fallback to a full search
+    /// after the first call included, and so do patches that both add and remove.
     #[test]
     fn patched_weights_equal_a_fresh_search() {
         let (pos, tris) = grid(30, 7);
@@ -350,38 +366,57 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             ((s >> 33) as usize) % m
         };
+        let add = |seeds: &mut Vec<u32>, v: u32| {
+            if !seeds.contains(&v) {
+                seeds.push(v);
+            }
+        };
         let mut seeds: Vec<u32> = (0..40).map(|k| (k * 7 + 300) as u32).collect();
         let mut counts = [0usize; 3];
-        for round in 0..300 {
-            match rnd(10) {
-                0 => seeds.reverse(),
-                1 if round % 50 == 0 => seeds.clear(),
-                2 if round % 37 == 0 => {
-                    seeds = (0..60).map(|_| rnd(900) as u32).collect();
+        let (mut searched_later, mut mixed) = (0, 0);
+        for round in 0..400 {
+            let before = seeds.clone();
+            if round % 50 == 49 {
+                seeds.clear();
+            } else if round % 37 == 36 {
+                let n = if round > 200 { 8 } else { 60 };
+                seeds.clear();
+                for _ in 0..n {
+                    add(&mut seeds, rnd(900) as u32);
                 }
-                3..=6 => {
-                    for _ in 0..1 + rnd(3) {
-                        let v = rnd(900) as u32;
-                        if !seeds.contains(&v) {
-                            seeds.push(v);
+            } else {
+                match rnd(8) {
+                    0 => seeds.reverse(),
+                    1..=3 => {
+                        for _ in 0..1 + rnd(3) {
+                            add(&mut seeds, rnd(900) as u32);
                         }
                     }
-                }
-                7..=8 if !seeds.is_empty() => {
-                    for _ in 0..1 + rnd(2).min(seeds.len() - 1) {
+                    4..=5 if !seeds.is_empty() => {
+                        for _ in 0..(1 + rnd(2)).min(seeds.len()) {
+                            let k = rnd(seeds.len());
+                            seeds.remove(k);
+                        }
+                    }
+                    6 if !seeds.is_empty() => {
                         let k = rnd(seeds.len());
                         seeds.remove(k);
+                        add(&mut seeds, rnd(900) as u32);
                     }
+                    _ => {}
                 }
-                _ => {}
-            }
-            seeds.sort_unstable();
-            seeds.dedup();
-            if rnd(2) == 0 {
-                seeds.reverse();
             }
             let how = kept.update(&seeds);
             counts[how as usize] += 1;
+            if how == BulgeUpdate::Searched && round > 0 {
+                searched_later += 1;
+            }
+            if how == BulgeUpdate::Patched
+                && seeds.iter().any(|v| !before.contains(v))
+                && before.iter().any(|v| !seeds.contains(v))
+            {
+                mixed += 1;
+            }
             fresh.forget();
             assert_eq!(fresh.update(&seeds), BulgeUpdate::Searched);
             assert_eq!(bits(kept.weights()), bits(fresh.weights()), "round {round}");
@@ -390,8 +425,30 @@ mod tests {
             assert!(kept.reach.iter().all(|r| *r == f64::INFINITY));
         }
         // Kept, Patched, Searched in declaration order
-        assert!(counts.iter().all(|&c| c > 0), "{counts:?}");
-        assert!(counts[1] > 100, "{counts:?}");
+        assert!(counts[0] > 0 && counts[1] > 100, "{counts:?}");
+        assert!(searched_later > 2 && mixed > 10, "{searched_later} {mixed}");
+    }
+
+    /// The stamp that marks this call's seeds wraps around without confusing old marks.
+    #[test]
+    fn the_seed_stamp_wraps() {
+        let (pos, tris) = grid(12, 3);
+        let mut kept = BulgeWeights::new(&pos, &tris, 0.03);
+        let mut fresh = BulgeWeights::new(&pos, &tris, 0.03);
+        kept.update(&(10..30).collect::<Vec<u32>>());
+        kept.stamp = u32::MAX - 1;
+        for seeds in [
+            (11..31).collect::<Vec<u32>>(),
+            (12..32).collect(),
+            (13..33).collect(),
+            (14..34).rev().collect(),
+        ] {
+            assert_eq!(kept.update(&seeds), BulgeUpdate::Patched);
+            fresh.forget();
+            fresh.update(&seeds);
+            assert_eq!(bits(kept.weights()), bits(fresh.weights()));
+        }
+        assert!(kept.stamp < 10, "stamp {}", kept.stamp);
     }
 
     /// The weights themselves: 1 at a seed, `(1 − (d/r)²)²` along a straight row of edges,
@@ -414,9 +471,19 @@ mod tests {
             assert!((wi - (1.0 - s * s).powi(2)).abs() < 1e-12, "{i}: {wi}");
         }
         assert!(w[5..10].iter().all(|&x| x == 0.0));
-        // moving the seed to the other end patches the weights to the mirror image
+        // the seed moved to the other end (2 changed seeds of 1: a fresh search): the weights
+        // fall the other way
         assert_eq!(b.update(&[9]), BulgeUpdate::Searched);
-        assert_eq!(b.weights()[9], 1.0);
-        assert!(b.weights()[..5].iter().all(|&x| x == 0.0));
+        let w = b.weights();
+        assert_eq!(w[9], 1.0);
+        for k in 1..5 {
+            let s = 0.01 * k as f64 / 0.045;
+            assert!(
+                (w[9 - k] - (1.0 - s * s).powi(2)).abs() < 1e-12,
+                "{k}: {}",
+                w[9 - k]
+            );
+        }
+        assert!(w[..5].iter().all(|&x| x == 0.0));
     }
 }
