@@ -49,8 +49,10 @@ pub(crate) enum BulgeUpdate {
 
 /// A full search replaces the patch when the seeds that joined plus those that left outnumber
 /// this share of the longer of the old and new lists (the patch searches the changed seeds'
-/// surroundings twice, so for many it costs more). It sets only the cost: the weights are the
-/// same either way.
+/// surroundings twice, so for many it costs more). The share is a guess, not measured: the
+/// bench's steady squeeze changes about 0.2 % of the seeds a step, and only its first steps,
+/// when hundreds join at once, fall back. It sets only the cost: the weights are the same
+/// either way.
 const PATCH_MAX_CHANGED_PER: usize = 4;
 
 /// Bulge weights over a surface graph, kept between calls (module docs).
