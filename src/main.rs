@@ -1,4 +1,5 @@
-//! `snug`: the coupled cloth / soft-tissue scene runner.
+//! `snug`: the command line of the coupled cloth / soft-tissue scene runner (the library
+//! [`snug`] does the work; this parses the arguments, prints and sets the exit code).
 
 /// `println!` that ignores a closed stdout (`snug table1 | head` must not panic).
 macro_rules! say {
@@ -16,18 +17,13 @@ macro_rules! say_raw {
     }};
 }
 
-mod run;
-mod scene;
-mod shell;
-mod skin_garment;
-mod slice;
-mod table1;
-
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+
+use snug::{RunOptions, Scene, body, garment, table1};
 
 /// Coupled cloth and soft-tissue simulation.
 #[derive(Parser)]
@@ -113,9 +109,9 @@ fn real_main() -> Result<()> {
             quiet,
         }) => run_scene(scene, out, steps, no_skin, quiet, stop),
         Some(Command::Check { scene }) => {
-            let s = scene::Scene::load(&scene)?;
-            let body = run::build_body(&s)?;
-            let (cloth, fit, shell) = run::build_cloth_fitted(&s, &body)?;
+            let s = Scene::load(&scene)?;
+            let body = body::build_body(&s)?;
+            let (cloth, fit, shell) = garment::build_cloth_fitted(&s, &body)?;
             say!(
                 "{}: ok — {} tets, {} skin vertices ({} free), {} cloth vertices",
                 scene.display(),
@@ -169,15 +165,21 @@ fn real_main() -> Result<()> {
             steps,
             repeat,
             only,
-        }) => table1::table1(
-            &table1::Table1Options {
-                markdown: markdown.as_deref(),
-                steps,
-                repeat,
-                only: &only,
-            },
-            stop,
-        ),
+        }) => {
+            let md = table1::table1(
+                &table1::Table1Options {
+                    steps,
+                    repeat,
+                    only: &only,
+                },
+                stop,
+            )?;
+            say_raw!("{md}");
+            if let Some(m) = markdown {
+                std::fs::write(m, &md)?;
+            }
+            Ok(())
+        }
     }
 }
 
@@ -189,15 +191,15 @@ fn run_scene(
     quiet: bool,
     stop: Arc<AtomicBool>,
 ) -> Result<()> {
-    let s = scene::Scene::load(&path)?;
+    let s = Scene::load(&path)?;
     let out = out.unwrap_or_else(|| PathBuf::from("out").join(&s.name));
-    let opts = run::RunOptions {
+    let opts = RunOptions {
         steps,
         no_skin,
         quiet,
         no_pictures: false,
     };
-    let r = run::run(&s, Some(&out), &opts, stop)
+    let r = snug::run(&s, Some(&out), &opts, stop)
         .with_context(|| format!("running {}", path.display()))?;
     let rep = &r;
     say!(

@@ -1,7 +1,8 @@
-//! `snug table1`: the paper's Table 1 columns on this machine.
+//! `snug table1`: the paper's Table 1 columns (tets, FPS, phase shares) measured on the
+//! machine it runs on, beside the paper's figures.
 
-use crate::run::{RunOptions, run};
 use crate::scene::Scene;
+use crate::simulate::{RunOptions, run};
 use anyhow::Result;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -69,8 +70,6 @@ fn machine() -> String {
 
 /// What `snug table1` runs: which scenes, how long, how often.
 pub struct Table1Options<'a> {
-    /// Also write the table as Markdown here.
-    pub markdown: Option<&'a Path>,
     /// Steps per scene run.
     pub steps: usize,
     /// Runs per scene, in rounds over all the scenes (so that a slow phase of the machine
@@ -91,12 +90,12 @@ struct Row {
     phases: [f64; 3],
 }
 
-/// Runs the scenes and prints (and optionally writes) the table.
+/// Runs the scenes and returns the table as Markdown (a machine line, then the table).
 ///
 /// # Errors
 /// A scene file missing from `scenes/` under the current directory, a scene that fails to
 /// load or run, `repeat` = 0, or an unknown name in `only`.
-pub fn table1(o: &Table1Options<'_>, stop: Arc<AtomicBool>) -> Result<()> {
+pub fn table1(o: &Table1Options<'_>, stop: Arc<AtomicBool>) -> Result<String> {
     anyhow::ensure!(o.repeat >= 1, "--repeat must be at least 1");
     let stem = |f: &str| {
         Path::new(f)
@@ -217,9 +216,5 @@ pub fn table1(o: &Table1Options<'_>, stop: Arc<AtomicBool>) -> Result<()> {
             row.paper
         );
     }
-    say_raw!("{md}");
-    if let Some(m) = o.markdown {
-        std::fs::write(m, &md)?;
-    }
-    Ok(())
+    Ok(md)
 }

@@ -1,0 +1,352 @@
+//! What a run writes: `report.json`, `tissue.vtu`, the PNG maps (garment, displacement,
+//! pressure, strain, tissue slice, rigid-body comparison) and `animation.glb`.
+
+use crate::report::Report;
+use crate::scene::{CameraSpec, Scene};
+use crate::stats::percentile;
+use anyhow::{Context, Result};
+use cloth_sim::Cloth;
+use glam::DVec3;
+use skin_sim::SkinBody;
+use snug_output::{
+    ColourMap, Colouring, GlbAnimation, GlbMesh, Legend, MeshLayer, RenderScene, View, VtuWriter,
+};
+use std::path::Path;
+
+/// Renders `layers` from `view`, with an optional colour legend and a title, into a PNG.
+fn save_picture(
+    view: &View,
+    layers: Vec<MeshLayer<'_>>,
+    legend: Option<Legend<'_>>,
+    title: &str,
+    path: impl AsRef<Path>,
+) -> Result<()> {
+    let mut rs = RenderScene::new();
+    for layer in layers {
+        rs.add_mesh(layer);
+    }
+    let mut image = rs.render(view)?;
+    if let Some(legend) = legend {
+        image = image.with_legend(legend);
+    }
+    image.with_title(title).save_png(path)?;
+    Ok(())
+}
+
+/// `x` with two significant digits (at least the units digit): 0.77, 3.4, 19, 266.
+fn two_digits(x: f64) -> String {
+    let a = x.abs();
+    if a >= 10.0 || a == 0.0 || !a.is_finite() {
+        format!("{x:.0}")
+    } else if a >= 1.0 {
+        format!("{x:.1}")
+    } else {
+        let decimals = (1.0 - a.log10().floor()) as usize;
+        format!("{x:.decimals$}")
+    }
+}
+
+/// The frames a run kept for the animation: skin and garment positions at `times`, s.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Frames {
+    /// Skin surface positions per frame.
+    pub skin: Vec<Vec<DVec3>>,
+    /// Garment positions per frame.
+    pub cloth: Vec<Vec<DVec3>>,
+    /// Time of each frame, s.
+    pub times: Vec<f64>,
+}
+
+/// The same garment on the rigid body (`compare_rigid` scenes), beside the soft-tissue run.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct RigidComparison<'a> {
+    /// Final garment positions of the rigid-body run.
+    pub cloth_x: &'a [DVec3],
+    /// Per garment vertex of the soft-tissue run, its depth below the unloaded skin, m.
+    pub sink: &'a [f64],
+    /// The rest (unloaded) skin surface.
+    pub skin_rest: &'a [DVec3],
+}
+
+/// Everything one run writes into its output directory.
+#[derive(Clone, Copy)]
+pub(crate) struct OutputSet<'a> {
+    /// The scene that ran (name, camera).
+    pub scene: &'a Scene,
+    /// The run's report (`report.json`).
+    pub report: &'a Report,
+    /// The tissue at the end.
+    pub skin: &'a SkinBody,
+    /// The garment at the end.
+    pub cloth: &'a Cloth,
+    /// The skin surface at the end.
+    pub skin_now: &'a [DVec3],
+    /// The skin surface triangles.
+    pub skin_tris: &'a [[u32; 3]],
+    /// Per skin vertex, its displacement from rest along the rest normal, m.
+    pub disp: &'a [f64],
+    /// Per skin triangle, the contact pressure averaged over the last steps, Pa.
+    pub pressure: &'a [f64],
+    /// The animation frames.
+    pub frames: &'a Frames,
+    /// Rigid-body run (titles) and whether to write pictures and the animation.
+    pub no_skin: bool,
+    /// Write only `report.json` and `tissue.vtu`.
+    pub no_pictures: bool,
+    /// The rigid-body comparison, when the scene asks for it.
+    pub rigid: Option<RigidComparison<'a>>,
+}
+
+impl OutputSet<'_> {
+    /// Writes the set into the directory `o` (which exists).
+    pub(crate) fn write(&self, o: &Path) -> Result<()> {
+        let &OutputSet {
+            scene,
+            report,
+            skin,
+            cloth,
+            skin_now,
+            skin_tris,
+            disp,
+            pressure,
+            frames,
+            no_skin,
+            no_pictures,
+            rigid,
+        } = self;
+        let json = serde_json::to_string_pretty(report)?;
+        std::fs::write(o.join("report.json"), json)
+            .with_context(|| format!("cannot write {}", o.join("report.json").display()))?;
+        // tissue VTU: per-tet volume ratio, per-vertex displacement
+        let ratios = skin.tet_volume_ratios();
+        let dispv: Vec<DVec3> = skin
+            .x
+            .iter()
+            .zip(&skin.mesh.positions)
+            .map(|(a, b)| *a - *b)
+            .collect();
+        VtuWriter::new(&skin.x, &skin.mesh.tets)
+            .cell_scalar("volume_ratio", &ratios)
+            .cell_scalar(
+                "layer",
+                &skin
+                    .mesh
+                    .tet_layer
+                    .iter()
+                    .map(|&l| l as f64)
+                    .collect::<Vec<_>>(),
+            )
+            .point_vector("displacement", &dispv)
+            .write(o.join("tissue.vtu"))?;
+        if no_pictures {
+            return Ok(());
+        }
+        // tissue cut coloured by layer (paper Fig. 1b)
+        crate::slice::write_slice(
+            &o.join("tissue_slice.png"),
+            &format!("{}: tissue layers (horizontal cut)", scene.name),
+            &skin.x,
+            &skin.mesh.tets,
+            &skin.mesh.tet_layer,
+        )?;
+        let skin_colour = [0.93, 0.76, 0.65];
+        let cloth_colour = [0.25, 0.42, 0.80];
+        // zoom to the garment's neighbourhood
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for p in &cloth.x {
+            lo = lo.min(*p);
+            hi = hi.max(*p);
+        }
+        let pad = (hi - lo).max_element() * 0.35 + 0.02;
+        let zoom = Some((lo - DVec3::splat(pad), hi + DVec3::splat(pad)));
+        let view = match scene.camera {
+            CameraSpec::Front => View::front(),
+            CameraSpec::Side => View::side(),
+            CameraSpec::Back => View::back(),
+            CameraSpec::Along { direction, up } => View::along(direction, up),
+        }
+        .size(800, 800)
+        .zoom_to(zoom)
+        .supersample(2);
+        let title = |what: &str| {
+            format!(
+                "{}: {}{}",
+                scene.name,
+                what,
+                if no_skin { " (rigid body)" } else { "" }
+            )
+        };
+        // 1. garment on body
+        save_picture(
+            &view,
+            vec![
+                MeshLayer::new(skin_now, skin_tris, Colouring::Uniform(skin_colour)),
+                MeshLayer::new(&cloth.x, &cloth.triangles, Colouring::Uniform(cloth_colour)),
+            ],
+            None,
+            &title("garment on body"),
+            o.join("garment.png"),
+        )?;
+        // 2. displacement map (skin only)
+        let r = disp.iter().fold(1e-4f64, |m, d| m.max(d.abs()));
+        save_picture(
+            &view,
+            vec![MeshLayer::new(
+                skin_now,
+                skin_tris,
+                Colouring::VertexScalar {
+                    values: disp,
+                    map: ColourMap::Diverging,
+                    range: (-r, r),
+                },
+            )],
+            Some(Legend {
+                map: ColourMap::Diverging,
+                range: (-r, r),
+                unit: "mm",
+                scale: 1000.0,
+            }),
+            &title("skin displacement"),
+            o.join("displacement.png"),
+        )?;
+        // 3. pressure map
+        let pk: Vec<f64> = pressure.iter().map(|p| p / 1e3).collect();
+        // Colour scale up to the 99th percentile of the loaded triangles, so one hot triangle does
+        // not wash out the map; the title gives the peak.
+        let peak = pk.iter().fold(0.0f64, |m, p| m.max(*p));
+        let loaded: Vec<f64> = pk.iter().copied().filter(|&p| p > 0.0).collect();
+        let pmax = percentile(&loaded, 0.99).max(1e-3);
+        save_picture(
+            &view,
+            vec![MeshLayer::new(
+                skin_now,
+                skin_tris,
+                Colouring::TriangleScalar {
+                    values: &pk,
+                    map: ColourMap::Viridis,
+                    range: (0.0, pmax),
+                },
+            )],
+            Some(Legend {
+                map: ColourMap::Viridis,
+                range: (0.0, pmax),
+                unit: "kPa",
+                scale: 1.0,
+            }),
+            &title(&format!("contact pressure, peak {} kPa", two_digits(peak))),
+            o.join("pressure.png"),
+        )?;
+        // 4. garment strain map
+        let strain: Vec<f64> = cloth
+            .triangle_strains()
+            .iter()
+            .map(|s| s[0].abs().max(s[1].abs()).max(s[2].abs()))
+            .collect();
+        // Colour scale up to the 99th percentile (as the pressure map), the title gives the peak:
+        // one crumpled triangle (a cup edge under a nipple) must not wash the map out.
+        let speak = strain.iter().fold(0.0f64, |m, s| m.max(*s));
+        let smax = percentile(&strain, 0.99).max(1e-4);
+        save_picture(
+            &view,
+            vec![
+                MeshLayer::new(skin_now, skin_tris, Colouring::Uniform(skin_colour)),
+                MeshLayer::new(
+                    &cloth.x,
+                    &cloth.triangles,
+                    Colouring::TriangleScalar {
+                        values: &strain,
+                        map: ColourMap::Viridis,
+                        range: (0.0, smax),
+                    },
+                ),
+            ],
+            Some(Legend {
+                map: ColourMap::Viridis,
+                range: (0.0, smax * 100.0),
+                unit: "% strain",
+                scale: 1.0,
+            }),
+            &title(&format!(
+                "garment strain, peak {} %",
+                two_digits(100.0 * speak)
+            )),
+            o.join("strain.png"),
+        )?;
+        // 5. with and without soft tissue (compare_rigid): the garment on the rigid body, and the
+        //    soft-tissue garment coloured by how deep it sank below the unloaded skin
+        if let Some(RigidComparison {
+            cloth_x: rigid_x,
+            sink,
+            skin_rest,
+        }) = rigid
+        {
+            snug_output::write_obj(o.join("garment_rigid.obj"), rigid_x, &cloth.triangles, None)?;
+            save_picture(
+                &view,
+                vec![
+                    MeshLayer::new(skin_rest, skin_tris, Colouring::Uniform(skin_colour)),
+                    MeshLayer::new(rigid_x, &cloth.triangles, Colouring::Uniform(cloth_colour)),
+                ],
+                None,
+                &format!("{}: garment on the rigid body", scene.name),
+                o.join("garment_rigid.png"),
+            )?;
+            let top = sink.iter().fold(1e-4f64, |m, s| m.max(*s));
+            save_picture(
+                &view,
+                vec![
+                    MeshLayer::new(skin_now, skin_tris, Colouring::Uniform(skin_colour)),
+                    MeshLayer::new(
+                        &cloth.x,
+                        &cloth.triangles,
+                        Colouring::VertexScalar {
+                            values: sink,
+                            map: ColourMap::Viridis,
+                            range: (0.0, top),
+                        },
+                    ),
+                ],
+                Some(Legend {
+                    map: ColourMap::Viridis,
+                    range: (0.0, top),
+                    unit: "mm",
+                    scale: 1000.0,
+                }),
+                &format!("{}: garment depth below the unloaded skin", scene.name),
+                o.join("garment_sink.png"),
+            )?;
+        }
+        // 6. animation
+        GlbAnimation::new(&frames.times)
+            .mesh(GlbMesh {
+                name: "skin",
+                triangles: skin_tris,
+                frames: &frames.skin,
+                colour: Some([0.85, 0.55, 0.42, 1.0]),
+            })
+            .mesh(GlbMesh {
+                name: "garment 0",
+                triangles: &cloth.triangles,
+                frames: &frames.cloth,
+                colour: Some([0.05, 0.15, 0.6, 1.0]),
+            })
+            .max_frames(60)
+            .write(o.join("animation.glb"))?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_digits_keeps_two_significant_digits() {
+        assert_eq!(two_digits(0.7731), "0.77");
+        assert_eq!(two_digits(0.0512), "0.051");
+        assert_eq!(two_digits(3.449), "3.4");
+        assert_eq!(two_digits(18.9), "19");
+        assert_eq!(two_digits(266.2), "266");
+        assert_eq!(two_digits(0.0), "0");
+    }
+}

@@ -1,0 +1,379 @@
+//! The coupled step loop: steps the skin and the cloth through the coupling, gathers the
+//! run's metrics into a [`Report`], and hands the final state to the outputs.
+
+use crate::body::{build_body, skin_surface};
+use crate::garment::build_cloth_fitted;
+use crate::outputs::{Frames, OutputSet, RigidComparison};
+use crate::report::{GarmentReport, Report, RigidBaseline, SkinReport, VolumeReport};
+use crate::scene::Scene;
+use crate::stats::percentile;
+use anyhow::{Context, Result, bail};
+use coupling::{ContactParams, CoupledStepper, PrismBand};
+use glam::DVec3;
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// Options of one run.
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// Override the scene's step count.
+    pub steps: Option<usize>,
+    /// Rigid body (no soft tissue).
+    pub no_skin: bool,
+    /// No progress bar.
+    pub quiet: bool,
+    /// Skip pictures and animation (for table1 timing runs).
+    pub no_pictures: bool,
+}
+
+/// Runs a scene: builds the body and the garment, steps them coupled for the scene's steps
+/// (or `opts.steps`), and returns the [`Report`]; with `out`, also writes `report.json`, the
+/// OBJ frames, `tissue.vtu`, the PNG maps and `animation.glb` there. Setting `stop` ends the
+/// run early with the state so far (`Report::interrupted`).
+///
+/// # Errors
+/// A scene whose body or garment cannot be built, a step that fails, a simulation that blew
+/// up (NaN volume), or an output that cannot be written.
+pub fn run(
+    scene: &Scene,
+    out: Option<&Path>,
+    opts: &RunOptions,
+    stop: Arc<AtomicBool>,
+) -> Result<Report> {
+    let body = build_body(scene)?;
+    let (cloth, band_fit, shell_fit) = build_cloth_fitted(scene, &body)?;
+    let fabric = scene.fabric()?;
+    let thickness = scene.thickness(&fabric);
+    let params = ContactParams {
+        friction: scene.coupling.friction,
+        thickness,
+        subdivision: scene.coupling.subdivision,
+        fit_in_friction: scene.coupling.fit_in_friction,
+        contact_constraints: scene.coupling.contact_constraints,
+    };
+    let band = PrismBand::new(
+        scene.coupling.band_outside.max(thickness),
+        scene.coupling.band_inside,
+    )
+    .context("in `coupling`")?;
+    let steps = opts.steps.unwrap_or(scene.steps);
+    let tets = body.mesh.tets.len();
+    let ids = body.skin_vertex_ids();
+    let skin_rest: Vec<DVec3> = ids
+        .iter()
+        .map(|&i| body.mesh.positions[i as usize])
+        .collect();
+    let skin_tris = body.skin_triangles().to_vec();
+    let rest_normals = snug_numerics::mesh::vertex_normals(&skin_rest, &skin_tris);
+    let cloth_tris = cloth.triangles.clone();
+    let cloth_n = cloth.x.len();
+    let repair = body.mesh.repair.clone();
+    let v0 = body.total_volume();
+    let mut stepper = CoupledStepper::new(body, cloth, params, band, opts.no_skin)?;
+    if let Some(o) = out {
+        std::fs::create_dir_all(o.join("frames"))
+            .with_context(|| format!("cannot create {}", o.display()))?;
+    }
+    let bar = if opts.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(steps as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{msg} [{bar:40}] {pos}/{len} steps, {per_sec}, eta {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b.set_message(scene.name.clone());
+        b
+    };
+    let mut report = Report {
+        scene: scene.name.clone(),
+        dt: scene.dt,
+        tets,
+        skin_vertices: ids.len(),
+        cloth_vertices: cloth_n,
+        rigid_skin: opts.no_skin,
+        repair: Some(repair),
+        ..Report::default()
+    };
+    let mut frames = Frames::default();
+    let pressure_window = (steps / 10).clamp(1, 30);
+    let mut pressure_acc = vec![0.0; skin_tris.len()];
+    let mut pressure_n = 0usize;
+    let t0 = Instant::now();
+    let mut done = 0;
+    let mut last = coupling::CoupledStepStats::default();
+    let write_frame = |k: usize, stepper: &mut CoupledStepper, frames: &mut Frames| -> Result<()> {
+        let (sx, cx) = stepper.snapshot()?;
+        let s: Vec<DVec3> = ids.iter().map(|&i| sx[i as usize]).collect();
+        if let Some(o) = out {
+            snug_output::write_obj(
+                o.join(format!("frames/skin_{k:05}.obj")),
+                &s,
+                &skin_tris,
+                None,
+            )?;
+            snug_output::write_obj(
+                o.join(format!("frames/garment_{k:05}.obj")),
+                &cx,
+                &cloth_tris,
+                None,
+            )?;
+        }
+        frames.skin.push(s);
+        frames.cloth.push(cx);
+        frames.times.push(k as f64 * scene.dt);
+        Ok(())
+    };
+    if scene.output_every > 0 {
+        write_frame(0, &mut stepper, &mut frames)?;
+    }
+    let (mut solver_iterations, mut solver_steps) = (0usize, 0usize);
+    let (mut constraint_sweeps, mut stalled_steps, mut outside_last) = (0usize, 0usize, 0usize);
+    for k in 1..=steps {
+        if stop.load(Ordering::Relaxed) {
+            report.interrupted = true;
+            break;
+        }
+        let st = stepper
+            .step(scene.dt)
+            .with_context(|| format!("at step {k} (t = {:.3} s)", k as f64 * scene.dt))?;
+        report.phase_seconds.forces_integrator += st.forces_integrator_seconds;
+        report.phase_seconds.geometric_constraints += st.geometric_constraint_seconds;
+        report.phase_seconds.collision += st.collision_seconds;
+        let d = &mut report.phase_detail_seconds;
+        d.skin_global_volume += st.skin_global_volume_seconds;
+        d.skin_assembly += st.skin_assembly_seconds;
+        d.skin_solve += st.skin_solve_seconds;
+        d.cloth_step += st.cloth_seconds;
+        d.cloth_assembly += st.cloth_assembly_seconds;
+        d.cloth_solve += st.cloth_solve_seconds;
+        d.dph_refit += st.refit_seconds;
+        d.exchange += st.exchange_seconds;
+        solver_iterations += st.skin_solver_iterations;
+        solver_steps += 1;
+        constraint_sweeps += st.skin_constraint.sweeps;
+        stalled_steps += usize::from(st.skin_constraint.stalled);
+        outside_last = st.skin_constraint.remaining;
+        report.contact.max_penetration_any_step_m = report
+            .contact
+            .max_penetration_any_step_m
+            .max(st.max_penetration);
+        if k + pressure_window > steps {
+            for (a, p) in pressure_acc.iter_mut().zip(&st.pressure) {
+                *a += p;
+            }
+            pressure_n += 1;
+        }
+        done = k;
+        if scene.output_every > 0 && k % scene.output_every == 0 && k != steps {
+            write_frame(k, &mut stepper, &mut frames)?;
+        }
+        last = st;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let wall = t0.elapsed().as_secs_f64();
+    if scene.output_every > 0 || out.is_some() {
+        write_frame(done, &mut stepper, &mut frames)?;
+    }
+    let (skin, cloth) = stepper.finish()?;
+    report.steps = done;
+    report.wall_seconds = wall;
+    report.steps_per_second = if wall > 0.0 { done as f64 / wall } else { 0.0 };
+    let ratios = skin.tet_volume_ratios();
+    report.volume = VolumeReport {
+        total_change_rel: (skin.total_volume() - v0) / v0,
+        tet_ratio_min: ratios.iter().copied().fold(f64::INFINITY, f64::min),
+        tet_ratio_max: ratios.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+    };
+    let pressure: Vec<f64> = pressure_acc
+        .iter()
+        .map(|p| p / pressure_n.max(1) as f64)
+        .collect();
+    report.contact.max_penetration_m = last.max_penetration;
+    report.contact.contacts_last_step = last.contacts;
+    report.contact.max_pressure_kpa = pressure.iter().copied().fold(0.0, f64::max) / 1e3;
+    if let Some((t, _)) = pressure
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| **p > 0.0)
+        .max_by(|a, b| a.1.total_cmp(b.1))
+    {
+        let now = skin_surface(&skin, &skin.x);
+        let c = skin_tris[t].iter().map(|&i| now[i as usize]).sum::<DVec3>() / 3.0;
+        report.contact.max_pressure_at_m = Some(c.to_array());
+    }
+    let loaded: Vec<f64> = pressure.iter().copied().filter(|&p| p > 0.0).collect();
+    report.contact.p95_pressure_kpa = percentile(&loaded, 0.95) / 1e3;
+    report.contact.mean_pressure_kpa = if loaded.is_empty() {
+        0.0
+    } else {
+        loaded.iter().sum::<f64>() / loaded.len() as f64 / 1e3
+    };
+    report.contact.cloth_thickness_m = thickness;
+    report.garment = GarmentReport {
+        max_strain: cloth.max_strain(),
+        mean_strain: {
+            let st = cloth.triangle_strains();
+            let x = &cloth.x;
+            let (mut sum, mut area) = (0.0, 0.0);
+            for (t, s) in cloth.triangles.iter().zip(&st) {
+                let [a, b, c] = t.map(|i| x[i as usize]);
+                let ar = 0.5 * (b - a).cross(c - a).length();
+                sum += ar * s[0].max(s[1]).max(0.0);
+                area += ar;
+            }
+            if area > 0.0 { sum / area } else { 0.0 }
+        },
+        max_strain_at_m: {
+            let st = cloth.triangle_strains();
+            (0..st.len())
+                .max_by(|&a, &b| st[a][0].max(st[a][1]).total_cmp(&st[b][0].max(st[b][1])))
+                .map(|t| {
+                    let c = cloth.triangles[t]
+                        .iter()
+                        .map(|&i| cloth.x[i as usize])
+                        .sum::<DVec3>()
+                        / 3.0;
+                    c.to_array()
+                })
+        },
+        max_seam_gap_m: cloth.max_seam_gap(),
+        band_fit,
+        shell_fit,
+        max_sink_m: None,
+        mean_sink_m: None,
+    };
+    let skin_now = skin_surface(&skin, &skin.x);
+    let disp: Vec<f64> = (0..skin_now.len())
+        .map(|i| (skin_now[i] - skin_rest[i]).dot(rest_normals[i]))
+        .collect();
+    let (probe_mean, probe_n) = match &scene.probe {
+        Some(region) => {
+            let region = region.prepared();
+            let inside: Vec<usize> = (0..skin_now.len())
+                .filter(|&i| region.contains(skin_rest[i], &[i as u32; 3]))
+                .collect();
+            let sum: DVec3 = inside.iter().map(|&i| skin_now[i] - skin_rest[i]).sum();
+            (
+                (!inside.is_empty()).then(|| (sum / inside.len() as f64).to_array()),
+                inside.len(),
+            )
+        }
+        None => (None, 0),
+    };
+    report.skin = SkinReport {
+        max_indentation_m: disp.iter().copied().fold(0.0, |m: f64, d| m.max(-d)),
+        p99_indentation_m: {
+            let mut inward: Vec<f64> = disp.iter().map(|d| (-d).max(0.0)).collect();
+            inward.sort_by(f64::total_cmp);
+            // the value with 1 % of the vertices at or above it
+            let k = inward.len() - inward.len().div_ceil(100).min(inward.len());
+            inward.get(k).copied().unwrap_or(0.0)
+        },
+        max_bulge_m: disp.iter().copied().fold(0.0, f64::max),
+        probe_mean_displacement_m: probe_mean,
+        probe_vertices: probe_n,
+        mean_solver_iterations: solver_iterations as f64 / solver_steps.max(1) as f64,
+        mean_constraint_sweeps: constraint_sweeps as f64 / solver_steps.max(1) as f64,
+        constraint_stalled_steps: stalled_steps,
+        tets_outside_range_last_step: outside_last,
+    };
+    if report.volume.total_change_rel.is_nan() {
+        bail!("the tissue volume became NaN: the simulation blew up; lower dt or the stiffnesses");
+    }
+    report.final_cloth_x = cloth.x.clone();
+    let rigid_x = if scene.compare_rigid
+        && !opts.no_skin
+        && !opts.no_pictures
+        && !report.interrupted
+        && out.is_some()
+    {
+        if !opts.quiet {
+            use std::io::Write as _;
+            // a closed stdout (`snug run … | head`) is not an error
+            let _ = writeln!(
+                std::io::stdout(),
+                "{}: the same garment on the rigid body (compare_rigid)",
+                scene.name
+            );
+        }
+        let r = run(
+            scene,
+            None,
+            &RunOptions {
+                steps: opts.steps,
+                no_skin: true,
+                quiet: true,
+                no_pictures: true,
+            },
+            stop.clone(),
+        )
+        .context("the rigid-body comparison run (compare_rigid)")?;
+        let sink_soft = garment_sink(&cloth.x, &skin_rest, &skin_tris, thickness)?;
+        let sink_rigid = garment_sink(&r.final_cloth_x, &skin_rest, &skin_tris, thickness)?;
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+        let max = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+        report.garment.max_sink_m = Some(max(&sink_soft));
+        report.garment.mean_sink_m = Some(mean(&sink_soft));
+        report.rigid_baseline = Some(RigidBaseline {
+            contacts_last_step: r.contact.contacts_last_step,
+            p95_pressure_kpa: r.contact.p95_pressure_kpa,
+            mean_pressure_kpa: r.contact.mean_pressure_kpa,
+            max_strain: r.garment.max_strain,
+            mean_strain: r.garment.mean_strain,
+            max_sink_m: max(&sink_rigid),
+            mean_sink_m: mean(&sink_rigid),
+            probe_mean_displacement_m: r.skin.probe_mean_displacement_m,
+        });
+        Some((r.final_cloth_x, sink_soft))
+    } else {
+        None
+    };
+    if let Some(o) = out {
+        OutputSet {
+            scene,
+            report: &report,
+            skin: &skin,
+            cloth: &cloth,
+            skin_now: &skin_now,
+            skin_tris: &skin_tris,
+            disp: &disp,
+            pressure: &pressure,
+            frames: &frames,
+            no_skin: opts.no_skin,
+            no_pictures: opts.no_pictures,
+            rigid: rigid_x.as_ref().map(|(x, sink)| RigidComparison {
+                cloth_x: x,
+                sink,
+                skin_rest: &skin_rest,
+            }),
+        }
+        .write(o)?;
+    }
+    Ok(report)
+}
+
+/// Per garment vertex, how far it sits below the unloaded skin: `max(0, thickness − d)` with
+/// `d` its signed distance to the rest skin surface (a DPH over `skin_rest`, 5 cm inside).
+/// On the rigid body this is 0 wherever contact holds; on soft tissue it is how deep the
+/// garment sank into the body (paper Fig. 5/6: the garment with and without soft tissue).
+fn garment_sink(
+    x: &[DVec3],
+    skin_rest: &[DVec3],
+    skin_tris: &[[u32; 3]],
+    thickness: f64,
+) -> Result<Vec<f64>> {
+    let band = PrismBand::new(0.02_f64.max(thickness), 0.05)?;
+    let dph = coupling::Dph::build(skin_rest, skin_tris, band)?;
+    let mut hits = Vec::new();
+    dph.query_batch(x, &mut hits);
+    Ok(hits
+        .iter()
+        .map(|h| h.map_or(0.0, |h| (thickness - h.signed_distance).max(0.0)))
+        .collect())
+}
