@@ -45,7 +45,6 @@ pub struct Shell {
     /// Garment vertices over the scene's pin region.
     pub pins: Vec<u32>,
     /// Per part, how many triangles it got.
-    #[cfg_attr(not(test), allow(dead_code))]
     pub part_triangles: Vec<usize>,
 }
 
