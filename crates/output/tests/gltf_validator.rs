@@ -49,7 +49,14 @@ fn validate(glb: &[u8], name: &str) -> (bool, String) {
 
 /// A closed octahedron (outward triangles).
 fn octahedron() -> (Vec<DVec3>, Vec<[u32; 3]>) {
-    let p = vec![DVec3::X, -DVec3::X, DVec3::Y, -DVec3::Y, DVec3::Z, -DVec3::Z];
+    let p = vec![
+        DVec3::X,
+        -DVec3::X,
+        DVec3::Y,
+        -DVec3::Y,
+        DVec3::Z,
+        -DVec3::Z,
+    ];
     let t = vec![
         [0, 2, 4],
         [2, 1, 4],
