@@ -79,8 +79,8 @@ pub fn skin_points(
                         } else {
                             w[k]
                         };
-                        real = real + d.real * s;
-                        dual = dual + d.dual * s;
+                        real += d.real * s;
+                        dual += d.dual * s;
                     }
                 }
                 let n = real.length();
