@@ -51,5 +51,5 @@ pub use error::RigError;
 pub use motion::{Angles, Keyframes, Motion, Track, rotation_zyx};
 pub use pose::{Pose, RigidTransform};
 pub use skeleton::{BoneSpec, Rig, Skeleton};
-pub use skinning::{SkinningMethod, skin_points};
+pub use skinning::{SkinningMethod, skin_points, skin_rotations};
 pub use weights::SkinWeights;

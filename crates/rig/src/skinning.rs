@@ -93,6 +93,25 @@ pub fn skin_points(
     }
 }
 
+/// Each point's skinning rotation: the weighted blend of its bones' rotations (the shorter
+/// way round, normalised), as dual-quaternion skinning turns it. Point `i` uses the weights of
+/// vertex `i % weights.len()`, as in [`skin_points`].
+pub fn skin_rotations(weights: &SkinWeights, transforms: &[RigidTransform], out: &mut [DQuat]) {
+    let nv = weights.len();
+    for (i, o) in out.iter_mut().enumerate() {
+        let (b, w) = (weights.bones(i % nv), weights.weights(i % nv));
+        let first = transforms[b[0] as usize].rotation;
+        let mut q = first * w[0];
+        for k in 1..4 {
+            if w[k] > 0.0 {
+                let r = transforms[b[k] as usize].rotation;
+                q += r * if r.dot(first) < 0.0 { -w[k] } else { w[k] };
+            }
+        }
+        *o = q.normalize();
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -165,6 +184,20 @@ mod tests {
         let r_dqs = dqs[1].distance(joint);
         assert!((r_dqs - 0.1).abs() < 1e-12, "DQS radius {r_dqs}");
         assert!(r_lbs < 0.03, "LBS radius {r_lbs}: cos(75°)·0.1 expected");
+    }
+
+    #[test]
+    fn rotations_are_the_bones_where_one_bone_rules() {
+        let (s, w) = two_bones();
+        let mut pose = Pose::rest(2);
+        pose.rotations[1] = DQuat::from_rotation_z(0.8);
+        let mut t = Vec::new();
+        s.skinning_transforms(&pose, &mut t);
+        let mut r = [DQuat::IDENTITY; 3];
+        skin_rotations(&w, &t, &mut r);
+        assert!(r[0].angle_between(DQuat::IDENTITY) < 1e-12);
+        assert!((r[1].angle_between(DQuat::IDENTITY) - 0.4).abs() < 1e-12);
+        assert!(r[2].angle_between(t[1].rotation) < 1e-12);
     }
 
     #[test]

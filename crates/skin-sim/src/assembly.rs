@@ -124,6 +124,14 @@ pub(crate) struct Assembly {
 }
 
 impl Assembly {
+    /// Each edge spring's rest length from `positions` (a posed rest shape); stiffnesses keep
+    /// their bind-pose values.
+    pub(crate) fn set_edge_rest_lengths(&mut self, positions: &[DVec3]) {
+        for e in &mut self.edges {
+            e.rest = positions[e.v[0] as usize].distance(positions[e.v[1] as usize]);
+        }
+    }
+
     /// The edge and tet elements (for reference assemblies in tests).
     #[cfg(test)]
     pub(crate) fn elements(&self) -> (&[EdgeSpring], &[TetSpring]) {

@@ -11,6 +11,9 @@ use crate::material::TissueMaterial;
 use crate::partition::{SplitWorkspace, TetPartition, project_volumes_split};
 use glam::{DMat3, DVec3};
 use snug_numerics::gather::gather4;
+
+mod pose;
+pub use pose::GRAVITY;
 use snug_numerics::implicit::{ImplicitSystem, LinearSolver};
 use snug_numerics::solve::{CgSettings, Preconditioner};
 use snug_numerics::sparse::BlockPattern;
@@ -89,6 +92,8 @@ pub struct SkinBody {
     partition: TetPartition,
     projection: SplitWorkspace,
     inner_target: Option<Vec<DVec3>>,
+    /// The skeleton's pose (see [`pose`]); `None` for a still figure.
+    pose: Option<pose::PoseState>,
     time: f64,
     steps: u64,
 }
@@ -298,6 +303,7 @@ impl SkinBody {
             partition,
             projection: SplitWorkspace::switching(SPLIT_MIN_VIOLATING),
             inner_target: None,
+            pose: None,
             time: 0.0,
             steps: 0,
             mesh,
@@ -466,9 +472,13 @@ impl SkinBody {
         let seeds = &mut self.seeds_now;
         seeds.clear();
         let thr2 = thr * thr;
+        let rest = match &self.pose {
+            Some(p) if !p.target.is_empty() => &p.target,
+            _ => &self.mesh.positions,
+        };
         seeds.extend(self.boundary_vertices.iter().copied().filter(|&i| {
             let iu = i as usize;
-            self.x[iu].distance_squared(self.mesh.positions[iu]) > thr2
+            self.x[iu].distance_squared(rest[iu]) > thr2
         }));
         self.bulge.update(seeds)
     }
@@ -526,6 +536,7 @@ impl SkinBody {
     fn step_in_pool(&mut self, h: f64) -> Result<SkinStepStats, SkinError> {
         let t0 = Instant::now();
         let mut stats = SkinStepStats::default();
+        self.add_gravity_support();
         self.global_volume_forces(h);
         stats.global_volume_seconds = t0.elapsed().as_secs_f64();
         self.assemble(h);
@@ -536,8 +547,9 @@ impl SkinBody {
         for (l, &gi) in self.dofs.iter().enumerate() {
             let gi = gi as usize;
             if self.constrained[l] {
-                let target_v = match (&self.inner_target, gi < nv) {
-                    (Some(t), true) => (t[gi] - self.x[gi]) / h,
+                let target_v = match (self.pose_velocity(gi, h), &self.inner_target, gi < nv) {
+                    (Some(v), _, _) => v,
+                    (None, Some(t), true) => (t[gi] - self.x[gi]) / h,
                     _ => DVec3::ZERO,
                 };
                 self.dv[l] = target_v - self.v[gi];
@@ -562,6 +574,7 @@ impl SkinBody {
             if let Some(t) = self.inner_target.take() {
                 self.x[..nv].copy_from_slice(&t);
             }
+            self.finish_pose(h);
         });
         stats.forces_integrator_seconds = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();

@@ -94,4 +94,12 @@ pub enum SkinError {
         /// Got.
         got: usize,
     },
+    /// A pose put a vertex at a non-finite position.
+    #[error(
+        "the pose puts vertex {vertex} at a non-finite position; check the motion and the rig's weights"
+    )]
+    NonFinitePose {
+        /// The vertex (index in the tissue mesh).
+        vertex: usize,
+    },
 }

@@ -73,8 +73,13 @@ pub struct TissueMaterial {
     pub bulge_threshold: f64,
     /// Mass-proportional global damping in 1/s (default `2.0`).
     pub global_damping: f64,
-    /// Gravity on (default `false`: the rest shape is the loaded shape).
+    /// Gravity on (default `false`).
     pub gravity: bool,
+    /// With gravity on, hold each free vertex up with the internal force it has in the
+    /// measured shape, `−m·g` turned with the pose (default `true`: the rest shape is the
+    /// shape of a body standing in gravity, so a still figure keeps it; see
+    /// [`crate::body`]'s pose docs).
+    pub gravity_support: bool,
     /// Geometric volume constraint range (paper §4).
     pub volume_range: VolumeRange,
     /// Turn the geometric constraint off (default `false`).
@@ -105,6 +110,7 @@ impl Default for TissueMaterial {
             bulge_threshold: 0.0005,
             global_damping: 2.0,
             gravity: false,
+            gravity_support: true,
             volume_range: VolumeRange::default(),
             disable_volume_constraint: false,
             lambda_solve: LambdaSolve::ExactCubic,
