@@ -40,6 +40,7 @@
 //! # Ok::<(), snug_rig::RigError>(())
 //! ```
 
+pub mod bvh;
 pub mod error;
 pub mod motion;
 pub mod pose;
@@ -47,6 +48,7 @@ pub mod skeleton;
 pub mod skinning;
 pub mod weights;
 
+pub use bvh::{Bvh, BvhMapping};
 pub use error::RigError;
 pub use motion::{Angles, Keyframes, Motion, Track, rotation_zyx};
 pub use pose::{Pose, RigidTransform};

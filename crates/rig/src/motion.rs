@@ -67,7 +67,8 @@ pub enum Angles {
 /// One key of the root translation: `(phase, [x, y, z] m)`.
 pub type RootKey = (f64, [f64; 3]);
 
-/// A motion bound to a skeleton: tracks resolved to bone indices and checked.
+/// A motion bound to a skeleton: keyframe tracks resolved to bone indices, or sampled poses
+/// (a BVH file's frames), checked.
 #[derive(Clone, Debug)]
 pub struct Motion {
     duration: f64,
@@ -76,6 +77,8 @@ pub struct Motion {
     bones: usize,
     tracks: Vec<BoundTrack>,
     root: Vec<(f64, DVec3)>,
+    /// Poses at equal time steps over `duration` (empty for keyframed motions).
+    frames: Vec<Pose>,
 }
 
 /// A track resolved against a skeleton (angles in radians).
@@ -219,6 +222,7 @@ impl Keyframes {
             bones: skeleton.len(),
             tracks,
             root,
+            frames: Vec::new(),
         })
     }
 }
@@ -290,13 +294,88 @@ pub fn rotation_zyx(radians: DVec3) -> DQuat {
 }
 
 impl Motion {
+    /// A motion from poses sampled every `frame_time` s (at least two; a looped motion's
+    /// last frame is followed by its first). Poses are interpolated linearly (rotations by
+    /// slerp).
+    pub fn from_frames(
+        frame_time: f64,
+        frames: Vec<Pose>,
+        looped: bool,
+        ramp: f64,
+    ) -> Result<Self, RigError> {
+        if !(frame_time.is_finite() && frame_time > 0.0) {
+            return Err(RigError::Parameter {
+                field: "frame_time",
+                value: frame_time,
+                expected: "a positive frame time in s",
+            });
+        }
+        if !(ramp.is_finite() && ramp >= 0.0) {
+            return Err(RigError::Parameter {
+                field: "ramp",
+                value: ramp,
+                expected: "a ramp time ≥ 0 s",
+            });
+        }
+        if frames.len() < 2 {
+            return Err(RigError::Parameter {
+                field: "frames",
+                value: frames.len() as f64,
+                expected: "at least two frames",
+            });
+        }
+        let bones = frames[0].rotations.len();
+        let intervals = if looped {
+            frames.len()
+        } else {
+            frames.len() - 1
+        };
+        Ok(Motion {
+            duration: frame_time * intervals as f64,
+            looped,
+            ramp,
+            bones,
+            tracks: Vec::new(),
+            root: Vec::new(),
+            frames,
+        })
+    }
+
+    /// The pose of a sampled motion at `phase` (fraction of the duration).
+    fn sample_frames(&self, phase: f64) -> Pose {
+        let n = self.frames.len();
+        let intervals = if self.looped { n } else { n - 1 };
+        let p = if self.looped {
+            phase.rem_euclid(1.0)
+        } else {
+            phase.clamp(0.0, 1.0)
+        };
+        let x = p * intervals as f64;
+        let k = (x.floor() as usize).min(intervals - 1);
+        let s = x - k as f64;
+        let (a, b) = (&self.frames[k], &self.frames[(k + 1) % n]);
+        Pose {
+            root_translation: a.root_translation.lerp(b.root_translation, s),
+            rotations: a
+                .rotations
+                .iter()
+                .zip(&b.rotations)
+                .map(|(qa, qb)| qa.slerp(*qb, s))
+                .collect(),
+        }
+    }
+
     /// The pose at time `t` s (t ≥ 0), blended from rest over the ramp (a smoothstep).
     pub fn sample(&self, t: f64) -> Pose {
         let phase = t / self.duration;
-        let mut pose = Pose::rest(self.bones);
-        for t in &self.tracks {
-            let a = catmull_rom(&t.keys, phase, self.looped);
-            pose.rotations[t.bone] = match t.angles {
+        let mut pose = if self.frames.is_empty() {
+            Pose::rest(self.bones)
+        } else {
+            self.sample_frames(phase)
+        };
+        for tr in &self.tracks {
+            let a = catmull_rom(&tr.keys, phase, self.looped);
+            pose.rotations[tr.bone] = match tr.angles {
                 TrackAngles::Euler => rotation_zyx(a),
                 TrackAngles::Hinge { axis, rest } => DQuat::from_axis_angle(axis, a.x - rest),
             };
