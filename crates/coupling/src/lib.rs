@@ -18,6 +18,3 @@ pub mod stepper;
 pub use dph::{Dph, PrismBand, SurfaceHit};
 pub use exchange::{ContactParams, ExchangeScratch, ExchangeStats};
 pub use stepper::{CoupledStepStats, CoupledStepper, CouplingError};
-
-/// The Distance Prism Hierarchy under its descriptive name.
-pub type PrismHierarchy = Dph;

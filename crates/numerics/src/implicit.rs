@@ -355,11 +355,10 @@ mod tests {
     use super::*;
 
     /// Every CG preconditioner path.
-    const PRECONDITIONERS: [Preconditioner; 4] = [
+    const PRECONDITIONERS: [Preconditioner; 3] = [
         Preconditioner::BlockJacobi,
         Preconditioner::BlockSsor(1.4),
         Preconditioner::BlockSsorBisected(1.4),
-        Preconditioner::BlockSsorBisectedMixed(1.4),
     ];
 
     /// The warm-start tests' system: a 2,500-row SPD strip (large enough for the parallel

@@ -6,8 +6,7 @@
 //! preconditioned, constraint-filtered CG after Baraff–Witkin 1998, and a faer sparse
 //! Cholesky),
 //! [`implicit`] (assembly of the implicit-Euler system `(M − h·D − h²·K)·Δv = h·(f + h·K·v)`),
-//! [`gather`] (an element's vertex values without a stack copy), and [`awake`] (keeping
-//! rayon's other worker awake through a step's short serial sections).
+//! and [`gather`] (an element's vertex values without a stack copy).
 //!
 //! What it is not: a general linear-algebra library or a physics engine. It knows nothing of
 //! tissue or cloth.
@@ -16,10 +15,8 @@ pub mod mesh;
 pub mod section;
 
 pub use glam::{DMat3, DVec3};
-pub mod awake;
 pub mod gather;
 pub mod implicit;
-mod prefetch;
 pub mod solve;
 pub mod sparse;
 mod ssor_bisected;

@@ -53,9 +53,7 @@ pub struct SolveInfo {
     pub iterations: usize,
     /// Final relative residual `‖r‖_P / ‖b‖_P` (PCG) or 0 (Cholesky).
     pub relative_residual: f64,
-    /// Refinement rounds of [`Preconditioner::BlockSsorBisectedMixed`]: rounds after the first
-    /// that the `f64` check of the answer asked for (0 when the first answer passed; 0 for
-    /// every other solver).
+    /// Iterative-refinement rounds after the first solve (0: no solver here refines).
     pub refinements: usize,
 }
 
@@ -315,18 +313,6 @@ pub enum Preconditioner {
     /// 10 % of [`Preconditioner::BlockSsor`]'s iterations (`src/ssor_bisected.rs`). Needs a
     /// symmetric matrix; bit-identical whatever the thread count.
     BlockSsorBisected(f64),
-    /// [`Preconditioner::BlockSsorBisected`] with the sweeps reading `f32` copies of the
-    /// off-diagonal blocks (vectors, diagonal blocks and sums stay `f64`): half the bytes per
-    /// iteration. CG then solves a system within `f32` rounding of `A`, so every answer is
-    /// checked against `A` in `f64` (the residual `b − A·Δv`, against the same threshold as
-    /// the iterations, in their norm) and refined from that residual until it passes (at most
-    /// four `f32` rounds in all, then one in `f64`; [`SolveInfo::refinements`]). The returned
-    /// `Δv` thus passes the same test as the `f64` solve's (unless the iteration cap was hit);
-    /// it is another answer within the tolerance, not the same bits. The copy and the check
-    /// cost about two iterations: on the 2-core bench machine this pays only while memory
-    /// bandwidth is contended (docs/benchmarks.md, session 10), so no engine uses it by
-    /// default. Needs a symmetric matrix.
-    BlockSsorBisectedMixed(f64),
 }
 
 /// `(D + L)·y = r` over the free rows (zero on constrained rows); `L` the strictly lower free
@@ -555,9 +541,7 @@ pub fn solve_pcg_with(
         Preconditioner::BlockSsor(omega) => {
             return solve_pcg_ssor(a, b, constrained, dv, settings, relax(omega), ws, known);
         }
-        Preconditioner::BlockSsorBisected(omega)
-        | Preconditioner::BlockSsorBisectedMixed(omega) => {
-            let mixed = matches!(preconditioner, Preconditioner::BlockSsorBisectedMixed(_));
+        Preconditioner::BlockSsorBisected(omega) => {
             return crate::ssor_bisected::solve(
                 a,
                 b,
@@ -565,7 +549,6 @@ pub fn solve_pcg_with(
                 dv,
                 settings,
                 relax(omega),
-                mixed,
                 &mut ws.bisected,
                 known.then_some(&mut ws.initial_product),
             );
@@ -948,22 +931,15 @@ pub(crate) mod tests {
                 (x, info.iterations)
             })
         };
-        let mut it1 = 0;
-        for pre in [
-            Preconditioner::BlockSsorBisectedMixed(1.0),
-            Preconditioner::BlockSsorBisected(1.0),
-        ] {
-            let (x1, i1) = run(1, pre);
-            let (x2, i2) = run(2, pre);
-            assert_eq!(i1, i2, "{pre:?}");
-            assert!(
-                x1.iter()
-                    .zip(&x2)
-                    .all(|(p, q)| p.to_array() == q.to_array()),
-                "{pre:?}"
-            );
-            it1 = i1;
-        }
+        let pre = Preconditioner::BlockSsorBisected(1.0);
+        let (x1, it1) = run(1, pre);
+        let (x2, i2) = run(2, pre);
+        assert_eq!(it1, i2);
+        assert!(
+            x1.iter()
+                .zip(&x2)
+                .all(|(p, q)| p.to_array() == q.to_array())
+        );
         let (_, plain) = run(2, Preconditioner::BlockSsor(1.0));
         // exact SSOR in the separator ordering: 24 iterations here, as many as plain SSOR in
         // the natural one (dropping the coupling between the halves instead took 34)
@@ -1059,40 +1035,6 @@ pub(crate) mod tests {
         assert!(residual(&a, &b, &x, &c) <= 1e-8 * bn);
     }
 
-    /// The mixed-precision sweeps' `f64` check: at a loose tolerance the first answer passes
-    /// it (no refinement, and the `f64` sweeps' iteration count), at a tolerance below the
-    /// `f32` operator's rounding it asks for refinement rounds, which bring the true residual
-    /// down to the `f64` solve's.
-    #[test]
-    fn mixed_sweeps_refine_only_when_the_f64_check_fails() {
-        let (n, a, b, c) = strip_system();
-        let bn = b.iter().map(|v| v.length_squared()).sum::<f64>().sqrt();
-        let run = |tolerance: f64, pre: Preconditioner| {
-            let settings = CgSettings {
-                tolerance,
-                max_iterations: 1000,
-                absolute_tolerance: 0.0,
-            };
-            let mut x = vec![DVec3::ZERO; n];
-            let mut ws = CgWorkspace::default();
-            let info = solve_pcg_with(&a, &b, &c, &mut x, &settings, pre, &mut ws).expect("pcg");
-            (info, residual(&a, &b, &x, &c) / bn)
-        };
-        let (loose, _) = run(1e-4, Preconditioner::BlockSsorBisectedMixed(1.4));
-        let (loose64, _) = run(1e-4, Preconditioner::BlockSsorBisected(1.4));
-        assert_eq!(loose.refinements, 0, "{loose:?}");
-        assert_eq!(loose.iterations, loose64.iterations);
-        assert_eq!(loose64.refinements, 0);
-        let (tight, res) = run(1e-12, Preconditioner::BlockSsorBisectedMixed(1.4));
-        let (_, res64) = run(1e-12, Preconditioner::BlockSsorBisected(1.4));
-        assert!(tight.refinements >= 1, "{tight:?}");
-        assert!(tight.relative_residual <= 1e-12, "{tight:?}");
-        assert!(
-            res <= 10.0 * res64 + 1e-13,
-            "mixed {res:e} vs f64 {res64:e}"
-        );
-    }
-
     /// A seeded generator of uniform numbers in `[−0.5, 0.5)` (64-bit LCG) for the tests.
     pub(crate) fn uniform(mut seed: u64) -> impl FnMut() -> f64 {
         move || {
@@ -1169,9 +1111,6 @@ pub(crate) mod tests {
             Preconditioner::BlockSsor(1.4),
             Preconditioner::BlockSsorBisected(1.0),
             Preconditioner::BlockSsorBisected(1.4),
-            // its `f32` operator alone leaves a residual near 1e-7·‖b‖: the `f64` check and
-            // the refinement rounds are what reach 1e-10 here
-            Preconditioner::BlockSsorBisectedMixed(1.4),
         ] {
             // from zero and from a warm start
             for warm in [0.0, 0.1] {

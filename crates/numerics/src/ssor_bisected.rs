@@ -35,10 +35,9 @@
 //! Each part is swept in a fixed order and the sums are added in a fixed order, so the
 //! result is bit-identical whatever the rayon thread count.
 
-use crate::prefetch::{Prefetch, ROWS_AHEAD};
 use crate::solve::{CgSettings, PatternKey, SolveError, SolveInfo, block_inverse};
 use crate::sparse::{BlockMatrix, BlockPattern};
-use glam::{DMat3, DVec3, Mat3};
+use glam::{DMat3, DVec3};
 use std::collections::VecDeque;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -267,8 +266,6 @@ pub(crate) struct BisectedWorkspace {
     /// `D̃⁻¹ = ω·D⁻¹` and `D̃ = D/ω` per permuted row.
     pinv: Vec<DMat3>,
     dg: Vec<DMat3>,
-    /// The off-diagonal free blocks in sweep order, rounded to `f32` (mixed precision only).
-    packed: Vec<Mat3>,
     /// The separator's `t` (rows `k`) and `ĉ` (rows `nsep + k`), handed from the thread that
     /// sweeps it backward to the other, which sweeps its half with `t` and the separator
     /// forward with both.
@@ -292,101 +289,46 @@ struct Vectors {
     z: Vec<DVec3>,
 }
 
-/// How the sweeps read an off-diagonal block, by its position `q` in the sweep order.
-trait SweepBlocks: Copy + Send + Sync {
-    /// `f(block, col[q])` for the blocks `q` in `lo..hi`, in order (one bounds check per
-    /// range, not per block).
-    fn each(&self, lo: usize, hi: usize, col: &[u32], f: impl FnMut(DMat3, usize));
-    /// [`SweepBlocks::each`] from `hi - 1` down to `lo`.
-    fn each_rev(&self, lo: usize, hi: usize, col: &[u32], f: impl FnMut(DMat3, usize));
-    /// Prefetches the blocks `lo..hi` (a hint: no effect on results).
-    fn prefetch(&self, pf: Prefetch, lo: usize, hi: usize);
-}
-
-/// The system's own `f64` blocks, through the bisection's slot list.
+/// The system's own blocks, read through the bisection's slot list in sweep order.
 #[derive(Clone, Copy)]
 struct Slotted<'a> {
     blocks: &'a [DMat3],
     slot: &'a [u32],
 }
 
-impl SweepBlocks for Slotted<'_> {
+impl Slotted<'_> {
+    /// `f(block, col[q])` for the blocks `q` in `lo..hi`, in order (one bounds check per
+    /// range, not per block).
     #[inline(always)]
     fn each(&self, lo: usize, hi: usize, col: &[u32], mut f: impl FnMut(DMat3, usize)) {
         for (&s, &c) in self.slot[lo..hi].iter().zip(&col[lo..hi]) {
             f(self.blocks[s as usize], c as usize);
         }
     }
+
+    /// [`Slotted::each`] from `hi - 1` down to `lo`.
     #[inline(always)]
     fn each_rev(&self, lo: usize, hi: usize, col: &[u32], mut f: impl FnMut(DMat3, usize)) {
         for (&s, &c) in self.slot[lo..hi].iter().zip(&col[lo..hi]).rev() {
             f(self.blocks[s as usize], c as usize);
         }
     }
-    /// A segment's slots lie inside one CSR row, ascending or descending (see
-    /// `Bisection::update`), so its blocks lie between its first and last slot's.
-    #[inline(always)]
-    fn prefetch(&self, pf: Prefetch, lo: usize, hi: usize) {
-        if hi > lo {
-            let (a, b) = (self.slot[lo] as usize, self.slot[hi - 1] as usize);
-            pf.range(&self.blocks[a], &self.blocks[b]);
-        }
-    }
-}
-
-/// `f32` copies in sweep order ([`BisectedWorkspace::packed`]), widened to `f64` for each
-/// product: half the memory traffic of [`Slotted`], which bounds the sweeps once the blocks
-/// outgrow the cache.
-#[derive(Clone, Copy)]
-struct Packed<'a>(&'a [Mat3]);
-
-impl SweepBlocks for Packed<'_> {
-    #[inline(always)]
-    fn each(&self, lo: usize, hi: usize, col: &[u32], mut f: impl FnMut(DMat3, usize)) {
-        for (m, &c) in self.0[lo..hi].iter().zip(&col[lo..hi]) {
-            f(widen(m), c as usize);
-        }
-    }
-    #[inline(always)]
-    fn each_rev(&self, lo: usize, hi: usize, col: &[u32], mut f: impl FnMut(DMat3, usize)) {
-        for (m, &c) in self.0[lo..hi].iter().zip(&col[lo..hi]).rev() {
-            f(widen(m), c as usize);
-        }
-    }
-    #[inline(always)]
-    fn prefetch(&self, pf: Prefetch, lo: usize, hi: usize) {
-        if hi > lo {
-            pf.range(&self.0[lo], &self.0[hi - 1]);
-        }
-    }
-}
-
-/// An `f32` block widened to `f64`.
-#[inline(always)]
-fn widen(m: &Mat3) -> DMat3 {
-    DMat3::from_cols(
-        m.x_axis.as_dvec3(),
-        m.y_axis.as_dvec3(),
-        m.z_axis.as_dvec3(),
-    )
 }
 
 /// The read-only data of one part's sweeps (a half, or the separator).
 #[derive(Clone, Copy)]
-struct Half<'a, B> {
+struct Half<'a> {
     /// First permuted row of the part.
     off: usize,
     /// First permuted row of the separator.
     sep: usize,
     seg: &'a [[u32; 5]],
     col: &'a [u32],
-    blocks: B,
+    blocks: Slotted<'a>,
     pinv: &'a [DMat3],
-    /// Each sweep asks for the blocks of the row [`ROWS_AHEAD`] rows ahead.
-    pf: Prefetch,
 }
 
-impl<B: SweepBlocks> Half<'_, B> {
+impl Half<'_> {
     /// `(D̃ + L)·y = rhs` on a half's rows for two right-hand sides at once (`rhs`, `y` the
     /// half's rows; each block loaded once, the same values as two separate sweeps). A half's
     /// lower blocks all lie in the half.
@@ -395,11 +337,6 @@ impl<B: SweepBlocks> Half<'_, B> {
         let [ya, yb] = y;
         let off = self.off;
         for o in 0..ya.len() {
-            if o + ROWS_AHEAD < ya.len() {
-                let ahead = self.seg[off + o + ROWS_AHEAD];
-                self.blocks
-                    .prefetch(self.pf, ahead[0] as usize, ahead[1] as usize);
-            }
             let s = self.seg[off + o];
             let (mut a, mut b) = (ra[o], rb[o]);
             self.blocks
@@ -461,13 +398,6 @@ impl<B: SweepBlocks> Half<'_, B> {
         for o in (0..t.len()).rev() {
             if let Some(beta) = beta {
                 c[o] = z[o] + beta * c[o];
-            }
-            if o >= ROWS_AHEAD {
-                let ahead = self.seg[off + o - ROWS_AHEAD];
-                self.blocks
-                    .prefetch(self.pf, ahead[1] as usize, ahead[2] as usize);
-                self.blocks
-                    .prefetch(self.pf, ahead[2] as usize, ahead[3] as usize);
             }
             let s = self.seg[off + o];
             let mut acc = c[o];
@@ -587,22 +517,8 @@ fn both<A: Send, B: Send>(
     }
 }
 
-/// The most `f32` rounds (the first and its refinements) of a mixed-precision solve before it
-/// finishes with an `f64` round.
-const MIXED_ROUNDS: usize = 4;
-
 /// Block SSOR-PCG with the bisected preconditioner (module docs); the same filtering,
 /// stopping test and result as [`crate::solve::solve_pcg_with`] up to the preconditioner.
-///
-/// With `mixed`, the sweeps (which also apply the operator, by Eisenstat's trick) read `f32`
-/// copies of the off-diagonal blocks, so CG solves a system within `f32` rounding of `A`.
-/// Its answer is then checked against `A` itself: the residual `b − A·dv` is computed in
-/// `f64` and measured against the same threshold as the iterations', in their norm (the
-/// preconditioner's, within `f32` rounding of the `f64` solve's). If it is above the
-/// threshold, CG runs again from `dv` on that residual (iterative refinement); after
-/// [`MIXED_ROUNDS`] `f32` rounds in all, or if CG breaks down on the `f32` operator, a last
-/// round reads the `f64` blocks. So a returned `dv` passes the same test against `A` as the
-/// `f64` solve's, unless the iteration cap was hit.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn solve(
     a: &BlockMatrix,
@@ -611,24 +527,11 @@ pub(crate) fn solve(
     dv: &mut [DVec3],
     settings: &CgSettings,
     omega: f64,
-    mixed: bool,
     ws: &mut BisectedWorkspace,
     initial_product: Option<&mut Vec<DVec3>>,
 ) -> Result<SolveInfo, SolveError> {
     // One entry into the rayon pool for the whole solve, so the per-iteration joins are cheap.
-    rayon::scope(|_| {
-        solve_in_pool(
-            a,
-            b,
-            constrained,
-            dv,
-            settings,
-            omega,
-            mixed,
-            ws,
-            initial_product,
-        )
-    })
+    rayon::scope(|_| solve_in_pool(a, b, constrained, dv, settings, omega, ws, initial_product))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -639,7 +542,6 @@ fn solve_in_pool(
     dv: &mut [DVec3],
     settings: &CgSettings,
     omega: f64,
-    mixed: bool,
     ws: &mut BisectedWorkspace,
     initial_product: Option<&mut Vec<DVec3>>,
 ) -> Result<SolveInfo, SolveError> {
@@ -676,7 +578,7 @@ fn solve_in_pool(
         Some(q) if q.len() == v.product.len() => std::mem::swap(q, &mut v.product),
         _ => a.mul_vec(dv, &mut v.product),
     }
-    let ctx = RoundContext {
+    let ctx = CgRun {
         a,
         b,
         constrained,
@@ -693,78 +595,11 @@ fn solve_in_pool(
         blocks: &a.blocks,
         slot: &ws.bis.slot,
     };
-    if !mixed {
-        let round = ctx.round(slotted, v, dv, None, settings.max_iterations)?;
-        return Ok(round.info(round.iterations, 0));
-    }
-    {
-        let slot = &ws.bis.slot;
-        let cut = ws.bis.seg.get(split).map_or(slot.len(), |s| s[0] as usize);
-        ws.packed.resize(slot.len(), Mat3::ZERO);
-        let (q0, q1) = ws.packed.split_at_mut(cut);
-        let pack = |first: usize, out: &mut [Mat3]| {
-            for (o, m) in out.iter_mut().enumerate() {
-                *m = a.blocks[slot[first + o] as usize].as_mat3();
-            }
-        };
-        both(large, || pack(0, q0), || pack(cut, q1));
-    }
-    let packed = Packed(&ws.packed);
-    let first = ctx.round(packed, v, dv, None, settings.max_iterations)?;
-    if first.delta0 == 0.0 {
-        return Ok(SolveInfo::default());
-    }
-    let norm = Some((first.delta0, first.stop));
-    let mut iterations = first.iterations;
-    let mut refinements = 0;
-    for _ in 1..MIXED_ROUNDS {
-        // the answer's residual against `A` in `f64`: a round from it that starts below the
-        // threshold runs no iteration and certifies `dv`; otherwise it refines `dv`
-        a.mul_vec(dv, &mut v.product);
-        let left = settings.max_iterations.saturating_sub(iterations);
-        let round = ctx.round(packed, v, dv, norm, left)?;
-        if round.iterations == 0 {
-            if round.delta <= first.stop || left == 0 {
-                return Ok(round.info(iterations, refinements));
-            }
-            break; // CG broke down on the f32 operator: finish in f64
-        }
-        iterations += round.iterations;
-        refinements += 1;
-    }
-    // the last word in f64: from the true residual, f64 sweeps
-    a.mul_vec(dv, &mut v.product);
-    let left = settings.max_iterations.saturating_sub(iterations);
-    let round = ctx.round(slotted, v, dv, norm, left)?;
-    let refinements = refinements + usize::from(round.iterations > 0);
-    Ok(round.info(iterations + round.iterations, refinements))
+    ctx.run(slotted, v, dv, settings.max_iterations)
 }
 
-/// What one CG round ended with.
-struct Round {
-    iterations: usize,
-    /// `δ = r̂ᵀ D̃ r̂` at the end (at the start, if no iteration ran).
-    delta: f64,
-    /// The solve's `δ₀` and stopping threshold.
-    delta0: f64,
-    stop: f64,
-}
-
-impl Round {
-    fn info(&self, iterations: usize, refinements: usize) -> SolveInfo {
-        if self.delta0 == 0.0 {
-            return SolveInfo::default();
-        }
-        SolveInfo {
-            iterations,
-            relative_residual: (self.delta / self.delta0).max(0.0).sqrt(),
-            refinements,
-        }
-    }
-}
-
-/// What every round of one solve shares.
-struct RoundContext<'a> {
+/// What the CG run of one solve reads.
+struct CgRun<'a> {
     a: &'a BlockMatrix,
     b: &'a [DVec3],
     constrained: &'a [bool],
@@ -778,18 +613,16 @@ struct RoundContext<'a> {
     large: bool,
 }
 
-impl RoundContext<'_> {
-    /// One CG run from `dv`, whose product `A·dv` is in `v.product`, adding its correction to
-    /// `dv`. `norm` is the solve's `(δ₀, threshold)` from its first round (`None`: this is the
-    /// first round, and they are computed from `b`). At most `max_iterations` iterations.
-    fn round<B: SweepBlocks>(
+impl CgRun<'_> {
+    /// The CG run from `dv`, whose product `A·dv` is in `v.product`, adding its correction to
+    /// `dv`. At most `max_iterations` iterations.
+    fn run(
         &self,
-        blocks: B,
+        blocks: Slotted<'_>,
         v: &mut Vectors,
         dv: &mut [DVec3],
-        norm: Option<(f64, f64)>,
         max_iterations: usize,
-    ) -> Result<Round, SolveError> {
+    ) -> Result<SolveInfo, SolveError> {
         let (bis, dg, large) = (self.bis, self.dg, self.large);
         let nf = bis.row.len();
         let (split, sep) = (bis.split, bis.sep);
@@ -801,7 +634,6 @@ impl RoundContext<'_> {
             col: &bis.col,
             blocks,
             pinv: self.pinv,
-            pf: Prefetch::new(),
         });
         let (hand_t, hand_u) = (self.hand_t, self.hand_u);
         let energy = |y: &[DVec3]| -> f64 { (0..nf).map(|q| y[q].dot(dg[q] * y[q])).sum() };
@@ -827,39 +659,19 @@ impl RoundContext<'_> {
                 || parts[1].lower2([b1, c1], [u1, r1]),
             );
         }
-        // the serial part of the set-up, with the other worker kept awake for the loop
-        let setup = crate::awake::serial_awake_if(large, || {
-            parts[2].lower2_separator(&bis.half0_boundary, [&v.rhs, &v.c], [&mut v.u, &mut v.r]);
-            let (delta0, stop) = match norm {
-                Some(n) => n,
-                None => {
-                    let delta0 = energy(&v.u);
-                    if !delta0.is_finite() {
-                        return Err(SolveError::NonFinite);
-                    }
-                    if delta0 == 0.0 {
-                        return Ok(None);
-                    }
-                    (
-                        delta0,
-                        self.settings.threshold(self.a, self.constrained, delta0),
-                    )
-                }
-            };
-            for q in 0..nf {
-                v.c[q] = dg[q] * v.r[q];
-            }
-            let delta: f64 = (0..nf).map(|q| v.r[q].dot(v.c[q])).sum();
-            Ok(Some((delta0, stop, delta)))
-        })?;
-        let Some((delta0, stop, mut delta)) = setup else {
-            return Ok(Round {
-                iterations: 0,
-                delta: 0.0,
-                delta0: 0.0,
-                stop: 0.0,
-            });
-        };
+        parts[2].lower2_separator(&bis.half0_boundary, [&v.rhs, &v.c], [&mut v.u, &mut v.r]);
+        let delta0 = energy(&v.u);
+        if !delta0.is_finite() {
+            return Err(SolveError::NonFinite);
+        }
+        if delta0 == 0.0 {
+            return Ok(SolveInfo::default());
+        }
+        let stop = self.settings.threshold(self.a, self.constrained, delta0);
+        for q in 0..nf {
+            v.c[q] = dg[q] * v.r[q];
+        }
+        let mut delta: f64 = (0..nf).map(|q| v.r[q].dot(v.c[q])).sum();
         let (r, c, t, u, x, z) = (&mut v.r, &mut v.c, &mut v.t, &mut v.u, &mut v.x, &mut v.z);
         let mut beta = None;
         let mut it = 0;
@@ -890,11 +702,6 @@ impl RoundContext<'_> {
                     let off = hf.off;
                     for o in 0..us.len() {
                         let q = off + o;
-                        if o + ROWS_AHEAD < us.len() {
-                            let ahead = hf.seg[q + ROWS_AHEAD];
-                            hf.blocks
-                                .prefetch(hf.pf, ahead[0] as usize, ahead[1] as usize);
-                        }
                         let s = hf.seg[q];
                         let mut acc = cc[o] - w2 * (dg[q] * tt[o]);
                         hf.blocks
@@ -1004,11 +811,10 @@ impl RoundContext<'_> {
                 dv[i as usize] += x[q];
             }
         }
-        Ok(Round {
+        Ok(SolveInfo {
             iterations: it,
-            delta,
-            delta0,
-            stop,
+            relative_residual: (delta / delta0).max(0.0).sqrt(),
+            refinements: 0,
         })
     }
 }

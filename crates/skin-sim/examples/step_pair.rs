@@ -5,8 +5,8 @@
 //! closely than two runs one after the other (docs/benchmarks.md, session 14).
 //!
 //! `cargo run --release -p skin-sim --example step_pair -- [arm|torso] [STEPS] [A] [B]`, where
-//! `A` and `B` are `bisected` (the default preconditioner), `serial` (plain block SSOR),
-//! `mixed` (the opt-in `f32` sweeps) or `jacobi`, each optionally followed by `:ω` (for
+//! `A` and `B` are `bisected` (the default preconditioner), `serial` (plain block SSOR) or
+//! `jacobi`, each optionally followed by `:ω` (for
 //! example `bisected:1.3`). Defaults: arm, 300 steps, `serial` against `bisected`. The first
 //! 50 steps of each body (the squeeze settling in) are not counted.
 
@@ -30,10 +30,9 @@ fn preconditioner(spec: &str) -> Result<Preconditioner, String> {
     match name {
         "bisected" => Ok(Preconditioner::BlockSsorBisected(omega)),
         "serial" => Ok(Preconditioner::BlockSsor(omega)),
-        "mixed" => Ok(Preconditioner::BlockSsorBisectedMixed(omega)),
         "jacobi" => Ok(Preconditioner::BlockJacobi),
         _ => Err(format!(
-            "unknown preconditioner `{name}`: use bisected, serial, mixed or jacobi"
+            "unknown preconditioner `{name}`: use bisected, serial or jacobi"
         )),
     }
 }

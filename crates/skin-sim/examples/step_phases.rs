@@ -1,13 +1,11 @@
 //! Times the phases of `SkinBody::step` on the skin bench's squeezed arm or torso
 //! (`benches/skin_step.rs`), for profiling and for before/after comparisons on a noisy
 //! machine (minima and medians over many steps): `cargo run --release -p skin-sim --example
-//! step_phases -- [arm|torso] [STEPS] [mixed]` (defaults: arm, 300 steps; `mixed`: the
-//! opt-in mixed-precision sweeps, `Preconditioner::BlockSsorBisectedMixed`).
+//! step_phases -- [arm|torso] [STEPS]` (defaults: arm, 300 steps).
 
 #[path = "../../../benches/common/skin_arm.rs"]
 mod skin_arm;
 use skin_arm::{body, cases, squeeze};
-use snug_numerics::solve::Preconditioner;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -15,9 +13,6 @@ fn main() {
     let steps: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(300);
     let (name, params, y) = cases()[which].clone();
     let mut b = body(params);
-    if args.get(3).map(String::as_str) == Some("mixed") {
-        b.set_preconditioner(Preconditioner::BlockSsorBisectedMixed(skin_sim::SSOR_OMEGA));
-    }
     let ids = b.skin_vertex_ids();
     let mut phases: [Vec<f64>; 7] = Default::default();
     let mut its = 0;

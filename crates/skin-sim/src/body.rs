@@ -549,20 +549,14 @@ impl SkinBody {
             .solve_warm_started(&self.solver, &self.constrained, &mut self.dv)?;
         stats.solver_iterations = info.iterations;
         stats.solve_seconds = t_solve.elapsed().as_secs_f64();
-        // serial, with the other worker kept awake for the constraint when that has parallel
-        // work (its entry volumes or its two parts)
-        let parallel_next = !self.material.disable_volume_constraint
-            && self.mesh.tets.len() >= crate::constraint::PAR_MIN;
-        snug_numerics::awake::serial_awake_if(parallel_next, || {
-            for (l, &gi) in self.dofs.iter().enumerate() {
-                let gi = gi as usize;
-                self.v[gi] += self.dv[l];
-                self.x[gi] += h * self.v[gi];
-            }
-            if let Some(t) = self.inner_target.take() {
-                self.x[..nv].copy_from_slice(&t);
-            }
-        });
+        for (l, &gi) in self.dofs.iter().enumerate() {
+            let gi = gi as usize;
+            self.v[gi] += self.dv[l];
+            self.x[gi] += h * self.v[gi];
+        }
+        if let Some(t) = self.inner_target.take() {
+            self.x[..nv].copy_from_slice(&t);
+        }
         stats.forces_integrator_seconds = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
         if !self.material.disable_volume_constraint {
@@ -578,7 +572,6 @@ impl SkinBody {
                 &self.tet_rest,
                 r.compression,
                 r.expansion,
-                self.material.lambda_solve,
                 self.material.constraint_sweeps,
                 Some(&mut self.dx),
             );
@@ -641,55 +634,6 @@ mod tests {
         let body = SkinBody::new(mesh, TissueMaterial::default()).expect("body");
         let ids = body.skin_vertex_ids();
         (body, ids)
-    }
-
-    /// The opt-in mixed-precision sweeps (`f32` blocks, every answer checked in `f64`) on a
-    /// 30,000-tet tube, squeezed: over 20 steps they keep the `f64` sweeps' iteration counts
-    /// (a wrong `f32` copy fails the check and iterates on) and positions within a small
-    /// fraction of the motion, and they are a different solve (the positions are not the
-    /// `f64` sweeps' bits).
-    #[test]
-    fn mixed_precision_sweeps_track_the_f64_solve() {
-        let targets = TubeParams::default()
-            .with_tet_target(30_000)
-            .targets()
-            .expect("tube");
-        let mesh = TetLayerBuilder::new(targets).build().expect("mesh");
-        let mut mixed = SkinBody::new(mesh.clone(), TissueMaterial::default()).expect("body");
-        let mut plain = SkinBody::new(mesh, TissueMaterial::default()).expect("body");
-        assert_eq!(
-            plain.preconditioner(),
-            Preconditioner::BlockSsorBisected(SSOR_OMEGA)
-        );
-        mixed.set_preconditioner(Preconditioner::BlockSsorBisectedMixed(SSOR_OMEGA));
-        let ids = mixed.skin_vertex_ids();
-        squeeze(&mut mixed, &ids);
-        squeeze(&mut plain, &ids);
-        let x0 = mixed.x.clone();
-        let (mut it_mixed, mut it_plain) = (0, 0);
-        for _ in 0..20 {
-            it_mixed += mixed.step(1.0 / 60.0).expect("step").solver_iterations;
-            it_plain += plain.step(1.0 / 60.0).expect("step").solver_iterations;
-        }
-        let motion = (0..x0.len())
-            .map(|i| plain.x[i].distance(x0[i]))
-            .fold(0.0, f64::max);
-        let apart = (0..x0.len())
-            .map(|i| plain.x[i].distance(mixed.x[i]))
-            .fold(0.0, f64::max);
-        assert!(motion > 1e-4, "the squeeze moves the skin: {motion} m");
-        assert!(
-            apart < 1e-4 * motion,
-            "{apart} m apart after {motion} m of motion"
-        );
-        assert!(
-            apart > 0.0,
-            "the mixed sweeps ran: not the f64 sweeps' bits"
-        );
-        assert!(
-            it_mixed <= it_plain + it_plain / 10,
-            "mixed {it_mixed} vs f64 {it_plain} iterations"
-        );
     }
 
     /// Pushes the skin vertices `ids` within 3 cm of height 0.15 m towards the axis (0.5 N).

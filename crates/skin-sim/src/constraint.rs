@@ -20,22 +20,10 @@
 use crate::forces::{tet_volume, tet_volume_gradient};
 use glam::DVec3;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 use snug_numerics::gather::gather4;
 
 /// Below this many tets the entry volumes are computed serially.
 pub(crate) const PAR_MIN: usize = 4096;
-
-/// How λ is found.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum LambdaSolve {
-    /// The exact real root of the cubic (paper §4).
-    #[default]
-    ExactCubic,
-    /// The PBD linearisation (Müller et al. 2007); needs several sweeps to converge.
-    Linearised,
-}
 
 /// The cubic `V(λ)·6 = c0 + c1 λ + c2 λ² + c3 λ³` for the move `x_i + λ d_i`.
 ///
@@ -136,8 +124,8 @@ pub fn real_roots(a0: f64, a1: f64, a2: f64, a3: f64) -> Roots {
 /// λ that moves the tet's volume onto `target` along `d_i = w_i ∇V_i`; `None` if the tet
 /// cannot be moved (all weights zero or a degenerate gradient).
 #[must_use]
-pub fn solve_lambda(x: &[DVec3; 4], w: &[f64; 4], target: f64, mode: LambdaSolve) -> Option<f64> {
-    solve_lambda_at(x, &tet_volume_gradient(x), tet_volume(x), w, target, mode)
+pub fn solve_lambda(x: &[DVec3; 4], w: &[f64; 4], target: f64) -> Option<f64> {
+    solve_lambda_at(x, &tet_volume_gradient(x), tet_volume(x), w, target)
 }
 
 /// [`solve_lambda`] given the tet's volume gradient `g` and volume `v` at `x`.
@@ -148,7 +136,6 @@ fn solve_lambda_at(
     v: f64,
     w: &[f64; 4],
     target: f64,
-    mode: LambdaSolve,
 ) -> Option<f64> {
     let d: [DVec3; 4] = std::array::from_fn(|i| w[i] * g[i]);
     let denom: f64 = (0..4).map(|i| w[i] * g[i].length_squared()).sum();
@@ -156,9 +143,6 @@ fn solve_lambda_at(
         return None;
     }
     let lin = (target - v) / denom;
-    if mode == LambdaSolve::Linearised {
-        return Some(lin);
-    }
     let c = volume_cubic(x, &d);
     let a = [c[0] - 6.0 * target, c[1], c[2], c[3]];
     Some(certified_newton(a, lin).unwrap_or_else(|| smallest_root(a, lin)))
@@ -285,10 +269,9 @@ pub(crate) fn project_tet(
     v: f64,
     target: f64,
     rest: f64,
-    mode: LambdaSolve,
 ) -> Option<TetMove> {
     let g = tet_volume_gradient(p);
-    let lambda = solve_lambda_at(p, &g, v, w, target, mode)?;
+    let lambda = solve_lambda_at(p, &g, v, w, target)?;
     // Trust region: one projection moves no vertex by more than MAX_MOVE_REST_SIZES
     // times the tet's rest size ∛V₀ (∛V₀ is about half a regular tet's edge, so the
     // cap is about four edge lengths: enough to restore a tet inverted by 40 % in one go).
@@ -364,7 +347,6 @@ pub fn project_volumes(
     rest_volume: &[f64],
     c: f64,
     e: f64,
-    mode: LambdaSolve,
     max_sweeps: usize,
     dx: Option<&mut [DVec3]>,
 ) -> ProjectionStats {
@@ -376,7 +358,6 @@ pub fn project_volumes(
         rest_volume,
         c,
         e,
-        mode,
         max_sweeps,
         dx,
     )
@@ -391,7 +372,6 @@ pub fn project_volumes_with(
     rest_volume: &[f64],
     c: f64,
     e: f64,
-    mode: LambdaSolve,
     max_sweeps: usize,
     mut dx: Option<&mut [DVec3]>,
 ) -> ProjectionStats {
@@ -457,7 +437,7 @@ pub fn project_volumes_with(
             }
             let p = gather4(x, tet);
             let w = gather4(inv_mass, tet);
-            let Some(mv) = project_tet(&p, &w, v, target, rest_volume[t], mode) else {
+            let Some(mv) = project_tet(&p, &w, v, target, rest_volume[t]) else {
                 continue;
             };
             stats.capped += usize::from(mv.capped);
@@ -667,17 +647,7 @@ mod tests {
             rest.push(v0);
         }
         let inv = vec![1.0; x.len()];
-        let st = project_volumes(
-            &mut x,
-            &inv,
-            &tets,
-            &rest,
-            c,
-            e,
-            LambdaSolve::ExactCubic,
-            1,
-            None,
-        );
+        let st = project_volumes(&mut x, &inv, &tets, &rest, c, e, 1, None);
         assert_eq!(st.violating, 3);
         assert_eq!(st.inverted_before, 1);
         assert_eq!(st.remaining, 0);
@@ -711,7 +681,7 @@ mod tests {
                 };
                 count += 1;
                 let w = tet.map(|i| inv[i as usize]);
-                let Some(l) = solve_lambda(&p, &w, target, LambdaSolve::ExactCubic) else {
+                let Some(l) = solve_lambda(&p, &w, target) else {
                     continue;
                 };
                 let g = tet_volume_gradient(&p);
@@ -733,17 +703,7 @@ mod tests {
         let mut a = x0.clone();
         let last = reference(&mut a, &inv, &tets, &rest, 0.03);
         let mut b = x0.clone();
-        let st = project_volumes(
-            &mut b,
-            &inv,
-            &tets,
-            &rest,
-            0.03,
-            0.03,
-            LambdaSolve::ExactCubic,
-            4,
-            None,
-        );
+        let st = project_volumes(&mut b, &inv, &tets, &rest, 0.03, 0.03, 4, None);
         assert!(st.violating > 50 && last > 0, "{st:?} {last}");
         for (p, q) in a.iter().zip(&b) {
             assert_eq!(
@@ -754,23 +714,13 @@ mod tests {
     }
 
     #[test]
-    fn fixed_vertices_do_not_move_and_linearised_converges() {
+    fn fixed_vertices_do_not_move() {
         let mut x = tet().to_vec();
         let v0 = tet_volume(&tet());
         x[3] = x[0] + (x[3] - x[0]) * 0.3;
         let inv = [0.0, 1.0, 1.0, 0.0];
         let before = x.clone();
-        let st = project_volumes(
-            &mut x,
-            &inv,
-            &[[0, 1, 2, 3]],
-            &[v0],
-            0.01,
-            0.01,
-            LambdaSolve::Linearised,
-            50,
-            None,
-        );
+        let st = project_volumes(&mut x, &inv, &[[0, 1, 2, 3]], &[v0], 0.01, 0.01, 50, None);
         assert_eq!(st.remaining, 0, "{st:?}");
         assert_eq!(x[0], before[0]);
         assert_eq!(x[3], before[3]);
@@ -799,8 +749,7 @@ mod tests {
         let rest = tets.map(|t| vol(&t, &x) * 1.2);
         // up to 16 exact-cubic sweeps into ±3 %
         let project = |x: &mut [DVec3], inv: &[f64], tets: &[[u32; 4]], rest: &[f64]| {
-            let ex = LambdaSolve::ExactCubic;
-            project_volumes(x, inv, tets, rest, 0.03, 0.03, ex, 16, None)
+            project_volumes(x, inv, tets, rest, 0.03, 0.03, 16, None)
         };
         let st = project(&mut x.clone(), &inv, &tets, &rest);
         assert!(st.stalled && st.sweeps == 2, "{st:?}");
@@ -831,7 +780,6 @@ mod tests {
             &[v0],
             0.05,
             0.05,
-            LambdaSolve::ExactCubic,
             1,
             None,
         );
@@ -854,7 +802,6 @@ mod tests {
             &[v0],
             0.05,
             0.05,
-            LambdaSolve::ExactCubic,
             1,
             None,
         );

@@ -1,6 +1,5 @@
 //! Tissue material parameters (plain data, serde, documented defaults).
 
-use crate::constraint::LambdaSolve;
 use crate::error::SkinError;
 use serde::{Deserialize, Serialize};
 
@@ -79,8 +78,6 @@ pub struct TissueMaterial {
     pub volume_range: VolumeRange,
     /// Turn the geometric constraint off (default `false`).
     pub disable_volume_constraint: bool,
-    /// How λ is solved (default exact cubic).
-    pub lambda_solve: LambdaSolve,
     /// Most Gauss–Seidel sweeps of the geometric constraint per step (default `16`); the sweeps
     /// stop earlier when no tet is outside its range or when they stall
     /// ([`crate::constraint::STALL_RATIO`]).
@@ -107,7 +104,6 @@ impl Default for TissueMaterial {
             gravity: false,
             volume_range: VolumeRange::default(),
             disable_volume_constraint: false,
-            lambda_solve: LambdaSolve::ExactCubic,
             constraint_sweeps: 16,
         }
     }

@@ -25,7 +25,7 @@
 //! counts as moved after it (a conservative recheck, which changes nothing).
 
 use crate::constraint::{
-    LambdaSolve, ProjectionStats, ProjectionWorkspace, project_tet, project_volumes_with, stalled,
+    ProjectionStats, ProjectionWorkspace, project_tet, project_volumes_with, stalled,
     violated_bound, violation_units,
 };
 use crate::forces::tet_volume;
@@ -238,7 +238,6 @@ struct Part<'a> {
 struct Phase {
     c: f64,
     e: f64,
-    mode: LambdaSolve,
     /// This phase's stamp (≥ 1, increasing).
     stamp: u32,
     first: bool,
@@ -277,7 +276,7 @@ impl Part<'_> {
                 stats.inverted_before += 1;
             }
             let w = gather4(self.inv, &tet);
-            let Some(mv) = project_tet(&p, &w, v, target, self.rest[t], ph.mode) else {
+            let Some(mv) = project_tet(&p, &w, v, target, self.rest[t]) else {
                 continue;
             };
             stats.capped += usize::from(mv.capped);
@@ -311,7 +310,6 @@ pub fn project_volumes_split(
     rest_volume: &[f64],
     c: f64,
     e: f64,
-    mode: LambdaSolve,
     max_sweeps: usize,
     dx: Option<&mut [DVec3]>,
 ) -> ProjectionStats {
@@ -336,7 +334,6 @@ pub fn project_volumes_split(
             rest_volume,
             c,
             e,
-            mode,
             max_sweeps,
             dx,
         );
@@ -369,13 +366,7 @@ pub fn project_volumes_split(
     for sweep in 0..max_sweeps.max(1) {
         let first = sweep == 0;
         let stamp = 1 + 2 * sweep as u32;
-        let ph = Phase {
-            c,
-            e,
-            mode,
-            stamp,
-            first,
-        };
+        let ph = Phase { c, e, stamp, first };
         let (counts, iface) = {
             let (x0, x1) = ws.x.split_at_mut(b);
             let (d0, d1) = ws.dx.split_at_mut(b);
@@ -425,11 +416,7 @@ pub fn project_volumes_split(
                 stamp: stamp + 1,
                 ..ph
             };
-            let iface = if large {
-                snug_numerics::awake::serial_awake(|| pi.sweep(iface_phase, &mut stats))
-            } else {
-                pi.sweep(iface_phase, &mut stats)
-            };
+            let iface = pi.sweep(iface_phase, &mut stats);
             (counts, iface)
         };
         let count = counts.0.0 + counts.1.0 + iface.0;
@@ -519,17 +506,7 @@ mod tests {
     /// statistics and the positions' bits.
     fn serial((x0, inv, tets, rest): &Lattice) -> (ProjectionStats, Vec<[u64; 3]>) {
         let mut x = x0.clone();
-        let st = project_volumes(
-            &mut x,
-            inv,
-            tets,
-            rest,
-            0.03,
-            0.03,
-            LambdaSolve::ExactCubic,
-            4,
-            None,
-        );
+        let st = project_volumes(&mut x, inv, tets, rest, 0.03, 0.03, 4, None);
         (st, bits(&x))
     }
 
@@ -540,19 +517,7 @@ mod tests {
         (x0, inv, tets, rest): &Lattice,
     ) -> (ProjectionStats, Vec<[u64; 3]>) {
         let mut x = x0.clone();
-        let st = project_volumes_split(
-            ws,
-            part,
-            &mut x,
-            inv,
-            tets,
-            rest,
-            0.03,
-            0.03,
-            LambdaSolve::ExactCubic,
-            4,
-            None,
-        );
+        let st = project_volumes_split(ws, part, &mut x, inv, tets, rest, 0.03, 0.03, 4, None);
         (st, bits(&x))
     }
 
@@ -608,10 +573,8 @@ mod tests {
         let frozen = tets.len() - part.tet_order().len();
         assert!(frozen >= 400, "{frozen} frozen tets");
         let lattice = (x0, inv, tets, rest);
-        for mode in [LambdaSolve::ExactCubic, LambdaSolve::Linearised] {
-            let sa = split_is_serial_in_its_order(&part, &lattice, 0.02, mode, 4);
-            assert!(sa.violating > 500 && sa.sweeps > 2, "{sa:?}");
-        }
+        let sa = split_is_serial_in_its_order(&part, &lattice, 0.02, 4);
+        assert!(sa.violating > 500 && sa.sweeps > 2, "{sa:?}");
     }
 
     /// Where the sweeps stall (a lattice squeezed to 85 % inside its fixed boundary cannot get
@@ -634,7 +597,7 @@ mod tests {
         }
         let part = TetPartition::new(&tets, &x0, &inv);
         let lattice = (x0, inv, tets, rest);
-        let sa = split_is_serial_in_its_order(&part, &lattice, 0.03, LambdaSolve::ExactCubic, 16);
+        let sa = split_is_serial_in_its_order(&part, &lattice, 0.03, 16);
         assert!(sa.stalled && sa.sweeps < 16 && sa.remaining > 0, "{sa:?}");
     }
 
@@ -645,7 +608,6 @@ mod tests {
         part: &TetPartition,
         (x0, inv, tets, rest): &Lattice,
         e: f64,
-        mode: LambdaSolve,
         sweeps: usize,
     ) -> ProjectionStats {
         let mut order = part.tet_order().to_vec();
@@ -653,17 +615,7 @@ mod tests {
         let otets: Vec<[u32; 4]> = order.iter().map(|&t| tets[t as usize]).collect();
         let orest: Vec<f64> = order.iter().map(|&t| rest[t as usize]).collect();
         let (mut xa, mut da) = (x0.to_vec(), vec![DVec3::ZERO; x0.len()]);
-        let sa = project_volumes(
-            &mut xa,
-            inv,
-            &otets,
-            &orest,
-            0.03,
-            e,
-            mode,
-            sweeps,
-            Some(&mut da),
-        );
+        let sa = project_volumes(&mut xa, inv, &otets, &orest, 0.03, e, sweeps, Some(&mut da));
         for threads in [1, 2] {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
@@ -680,17 +632,13 @@ mod tests {
                     rest,
                     0.03,
                     e,
-                    mode,
                     sweeps,
                     Some(&mut db),
                 )
             });
-            assert_eq!(sa, sb, "{mode:?}, {threads} threads");
-            assert!(
-                bits(&xa) == bits(&xb),
-                "{mode:?}, {threads} threads: positions"
-            );
-            assert!(bits(&da) == bits(&db), "{mode:?}, {threads} threads: dx");
+            assert_eq!(sa, sb, "{threads} threads");
+            assert!(bits(&xa) == bits(&xb), "{threads} threads: positions");
+            assert!(bits(&da) == bits(&db), "{threads} threads: dx");
         }
         sa
     }
