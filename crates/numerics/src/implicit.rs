@@ -286,7 +286,7 @@ impl ImplicitSystem {
 
     /// [`ImplicitSystem::solve`] for one step of a sequence: with [`LinearSolver::Cg`], CG
     /// starts from the Galerkin projection onto the last two solutions
-    /// ([`SubspaceWarmStart`], whose product `A·dv` also spares CG its first one) instead of
+    /// (a Galerkin warm start, whose product `A·dv` also spares CG its first one) instead of
     /// `dv`'s free rows, and the solution is recorded for the next call. With Cholesky it is
     /// [`ImplicitSystem::solve`].
     pub fn solve_warm_started(

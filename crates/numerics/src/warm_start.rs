@@ -74,6 +74,7 @@ impl SubspaceWarmStart {
     ///
     /// # Panics
     /// If the lengths of `b`, `constrained` and `dv` differ from `A`'s row count.
+    #[cfg(test)]
     pub fn apply(
         &mut self,
         a: &BlockMatrix,

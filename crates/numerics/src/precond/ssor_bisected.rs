@@ -35,7 +35,8 @@
 //! Each part is swept in a fixed order and the sums are added in a fixed order, so the
 //! result is bit-identical whatever the rayon thread count.
 
-use crate::solve::{CgSettings, PatternKey, SolveError, SolveInfo, block_inverse};
+use super::{PatternKey, block_inverse};
+use crate::solve::{CgSettings, SolveError, SolveInfo};
 use crate::sparse::{BlockMatrix, BlockPattern};
 use glam::{DMat3, DVec3};
 use std::collections::VecDeque;
