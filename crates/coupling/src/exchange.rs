@@ -47,20 +47,34 @@ use snug_numerics::gather::gather3;
 /// Parameters of the exchange.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ContactParams {
-    /// Coulomb friction coefficient μ (static = kinetic).
+    /// Coulomb friction coefficient μ (static = kinetic; default `0.4`).
     pub friction: f64,
-    /// Cloth thickness in m: a cloth point closer than this to the skin is in contact.
+    /// Cloth thickness in m: a cloth point closer than this to the skin is in contact
+    /// (default `0.001`, the floor the runner puts under a fabric's own thickness).
     pub thickness: f64,
     /// Subdivision level of cloth triangles: level `s` tests the `(s+1)(s+2)/2 − 3` interior
-    /// lattice points of barycentric spacing `1/(s+1)` per triangle (0 = vertices only).
+    /// lattice points of barycentric spacing `1/(s+1)` per triangle (0 = vertices only;
+    /// default `1`).
     pub subdivision: u32,
-    /// Apply friction during the garment's fit-in phase too (scenes default to `false`: the
-    /// garment is put on frictionless and slides into place).
+    /// Apply friction during the garment's fit-in phase too (default `false`: the garment is
+    /// put on frictionless and slides into place).
     pub fit_in_friction: bool,
     /// Hold the cloth vertices that press on the skin to their normal velocity in the next
-    /// cloth solve (Baraff–Witkin contact constraints; beyond the paper). Default on in the
-    /// runner: without it a stiff tight garment's implicit step pulls it through the body.
+    /// cloth solve (Baraff–Witkin contact constraints; beyond the paper; default `true`):
+    /// without it a stiff tight garment's implicit step pulls it through the body.
     pub contact_constraints: bool,
+}
+
+impl Default for ContactParams {
+    fn default() -> Self {
+        Self {
+            friction: 0.4,
+            thickness: 0.001,
+            subdivision: 1,
+            fit_in_friction: false,
+            contact_constraints: true,
+        }
+    }
 }
 
 /// What the skin side looks like to the exchange: the skin surface's vertices (surface-local

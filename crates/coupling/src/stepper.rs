@@ -42,7 +42,7 @@ pub enum CouplingError {
     Dph(DphError),
     /// The skin's positions ran away (a numerical blow-up).
     #[error(
-        "the skin blew up at step {step} (a coordinate reached {max_coordinate:.3e} m): lower dt, stiffen or thicken the tissue (`body.material`, `body.repair`), or loosen the garment"
+        "the skin blew up at step {step} (a coordinate reached {max_coordinate:.3e} m): lower dt, stiffen or thicken the tissue (`skin_sim::TissueMaterial`, `skin_sim::layers::RepairSettings`), or loosen the garment"
     )]
     SkinBlewUp {
         /// The skin step (1-based).
@@ -52,7 +52,7 @@ pub enum CouplingError {
     },
     /// A skin surface triangle collapsed during the run.
     #[error(
-        "the skin folded: surface triangle {triangle} (near {at:.3?} m) collapsed at step {step}; the tissue there is too soft or too thin for the garment's load — raise `body.material` stiffness or `body.repair.min_outer_thickness`, lower the garment's tightness, or lower dt"
+        "the skin folded: surface triangle {triangle} (near {at:.3?} m) collapsed at step {step}; the tissue there is too soft or too thin for the garment's load — raise the `skin_sim::TissueMaterial` stiffness or `RepairSettings::min_outer_thickness`, lower the garment's tightness, or lower dt"
     )]
     SkinFolded {
         /// The surface triangle.
@@ -67,7 +67,7 @@ pub enum CouplingError {
     Thread(&'static str),
     /// The garment starts inside the body.
     #[error(
-        "the garment starts inside the body: {vertices} cloth vertices lie up to {deepest_mm:.1} mm below the skin (deepest: vertex {deepest_vertex} at {deepest_at:.3?} m); put it on from a larger size (raise `garment.params.fit_in.initial_scale`) or move it (`garment.placement`)"
+        "the garment starts inside the body: {vertices} cloth vertices lie up to {deepest_mm:.1} mm below the skin (deepest: vertex {deepest_vertex} at {deepest_at:.3?} m); put it on from a larger size (raise `cloth_sim::FitIn::initial_scale`) or move it (`cloth_sim::Placement`)"
     )]
     StartsInPenetration {
         /// Cloth vertices below the skin.
@@ -82,7 +82,7 @@ pub enum CouplingError {
     /// A parameter is out of range.
     #[error("invalid coupling parameter `{field}` = {value}: {expected}")]
     Parameter {
-        /// Field name.
+        /// The parameter, as `Type::field` of this crate's or `dt`.
         field: &'static str,
         /// Value.
         value: f64,
@@ -230,29 +230,31 @@ impl CoupledStepper {
         band: PrismBand,
         rigid_skin: bool,
     ) -> Result<Self, CouplingError> {
-        for (field, value, ok) in [
+        for (field, value, ok, expected) in [
             (
-                "friction",
+                "ContactParams::friction",
                 params.friction,
                 params.friction >= 0.0 && params.friction < 10.0,
+                "in [0, 10)",
             ),
             (
-                "cloth_thickness",
+                "ContactParams::thickness",
                 params.thickness,
                 params.thickness > 0.0 && params.thickness < 0.05,
+                "in (0, 0.05) m",
             ),
         ] {
             if !ok || !value.is_finite() {
                 return Err(CouplingError::Parameter {
                     field,
                     value,
-                    expected: "friction in [0, 10), thickness in (0, 0.05) m",
+                    expected,
                 });
             }
         }
         if band.d_out < params.thickness {
             return Err(CouplingError::Parameter {
-                field: "band_outside",
+                field: "PrismBand::d_out",
                 value: band.d_out,
                 expected: "at least the cloth thickness",
             });

@@ -8,7 +8,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LayerMaterial {
-    /// Young's modulus of the edge springs in kPa (default: muscle `20`, fat/dermis `5`).
+    /// Young's modulus of the edge springs in kPa (default `10`; [`TissueMaterial`]'s default
+    /// layers set muscle `20` and fat/dermis `5`).
     /// Spring constant per edge: `k_e = E · Σ_{tets ∋ e} V_t / (2 l_e²)` (docs/model.md).
     pub youngs_modulus_kpa: f64,
     /// Bulk-like modulus of the per-tet volume force in kPa (default `50`):
