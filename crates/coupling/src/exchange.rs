@@ -422,6 +422,19 @@ pub fn exchange(
     stats
 }
 
+/// The cloth's state [`contact_reactions`] reads, per cloth vertex.
+#[derive(Clone, Copy, Debug)]
+pub struct ClothForces<'a> {
+    /// Internal + gravity force at the corrected positions, N.
+    pub force: &'a [DVec3],
+    /// The cloth's own vertex normals.
+    pub normals: &'a [DVec3],
+    /// Normal stiffness of the garment at the vertex, N/m.
+    pub normal_stiffness: &'a [f64],
+    /// Inverse masses (0 for pinned or handle vertices).
+    pub inv_mass: &'a [f64],
+}
+
 /// The quasi-static contact reaction (module docs, step 4): for every cloth vertex in contact,
 /// the out-of-plane part `r = −f·n_c` of `force` (its internal + gravity force at the corrected
 /// positions), with `n_c` the cloth's own vertex normal — measuring it against the skin's
@@ -432,14 +445,17 @@ pub fn exchange(
 /// as external forces (split by the contacts' barycentric weights, clipped at zero).
 pub fn contact_reactions(
     stats: &mut ExchangeStats,
-    force: &[DVec3],
-    cloth_normals: &[DVec3],
-    cloth_stiffness: &[f64],
-    inv_mass: &[f64],
+    cloth: ClothForces<'_>,
     dph: &Dph,
     skin: &mut SkinSurface,
     cloth_load: &mut [f64],
 ) {
+    let ClothForces {
+        force,
+        normals: cloth_normals,
+        normal_stiffness: cloth_stiffness,
+        inv_mass,
+    } = cloth;
     cloth_load.fill(0.0);
     let tris = dph.triangles();
     if stats.vertex_contacts.is_empty() {

@@ -16,8 +16,8 @@
 
 use crate::dph::{Dph, DphError, PrismBand, SurfaceHit};
 use crate::exchange::{
-    ClothSide, ContactParams, ExchangeScratch, SkinSurface, contact_reactions, exchange,
-    max_penetration_after,
+    ClothForces, ClothSide, ContactParams, ExchangeScratch, SkinSurface, contact_reactions,
+    exchange, max_penetration_after,
 };
 use cloth_sim::{Cloth, ContactHold};
 use crossbeam_channel::{Receiver, Sender, unbounded};
@@ -715,10 +715,12 @@ fn cloth_worker(
                     cloth_normal_stiffness(&cloth, &triangles, &strains, &mut cloth_k);
                     contact_reactions(
                         &mut stats,
-                        &force,
-                        &cloth_normals,
-                        &cloth_k,
-                        &inv_mass,
+                        ClothForces {
+                            force: &force,
+                            normals: &cloth_normals,
+                            normal_stiffness: &cloth_k,
+                            inv_mass: &inv_mass,
+                        },
                         &dph,
                         &mut surface,
                         &mut cloth_load,

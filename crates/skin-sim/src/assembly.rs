@@ -97,6 +97,18 @@ pub(crate) struct RowInputs<'a> {
     pub volume_damping: f64,
 }
 
+/// Where [`Assembly::row`] writes one row.
+struct RowOut<'a> {
+    /// The row's blocks (slots `first..first + blocks.len()`).
+    blocks: &'a mut [DMat3],
+    /// Offset of the diagonal block in `blocks`.
+    diag: usize,
+    /// The row's first slot.
+    first: usize,
+    /// The row's right-hand side.
+    rhs: &'a mut DVec3,
+}
+
 /// The elements and, per row, the ones incident to it (see the module docs).
 #[derive(Debug)]
 pub(crate) struct Assembly {
@@ -343,7 +355,13 @@ impl Assembly {
                 let (lo, hi) = pattern.row_range(r);
                 let diag = pattern.diag_slot(r) - lo;
                 let out = &mut bs[lo - base..hi - base];
-                self.row(r, h, inp, out, diag, lo, &mut rs[r - r0]);
+                let out = RowOut {
+                    blocks: out,
+                    diag,
+                    first: lo,
+                    rhs: &mut rs[r - r0],
+                };
+                self.row(r, h, inp, out);
             }
         };
         if nnz >= PAR_MIN {
@@ -361,20 +379,15 @@ impl Assembly {
         }
     }
 
-    /// One row: its blocks `out` (slots `first..first + out.len()`, the diagonal at offset
-    /// `diag`) and its right-hand side.
-    #[allow(clippy::too_many_arguments)]
+    /// One row `r`: its blocks and its right-hand side, into `out`.
     #[inline]
-    fn row(
-        &self,
-        r: usize,
-        h: f64,
-        inp: &RowInputs<'_>,
-        out: &mut [DMat3],
-        diag: usize,
-        first: usize,
-        rhs: &mut DVec3,
-    ) {
+    fn row(&self, r: usize, h: f64, inp: &RowInputs<'_>, out: RowOut<'_>) {
+        let RowOut {
+            blocks: out,
+            diag,
+            first,
+            rhs,
+        } = out;
         let (x, v) = (inp.x, inp.v);
         let h2 = h * h;
         let m = inp.mass[r];

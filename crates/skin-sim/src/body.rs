@@ -4,6 +4,7 @@
 use crate::assembly::{Assembly, EdgeSpring, RowInputs, TetSpring};
 use crate::bulge::{BulgeUpdate, BulgeWeights};
 use crate::constraint::ProjectionStats;
+use crate::constraint::{ProjectionLimits, TetSet};
 use crate::error::SkinError;
 use crate::forces::tet_volume;
 use crate::layers::{TissueMesh, orient_positive};
@@ -567,12 +568,16 @@ impl SkinBody {
                 &mut self.projection,
                 &self.partition,
                 &mut self.x,
-                &self.inv_mass,
-                &self.mesh.tets,
-                &self.tet_rest,
-                r.compression,
-                r.expansion,
-                self.material.constraint_sweeps,
+                TetSet {
+                    inv_mass: &self.inv_mass,
+                    tets: &self.mesh.tets,
+                    rest_volume: &self.tet_rest,
+                },
+                ProjectionLimits {
+                    compression: r.compression,
+                    expansion: r.expansion,
+                    max_sweeps: self.material.constraint_sweeps,
+                },
                 Some(&mut self.dx),
             );
             // velocities follow the projected positions (PBD rule): v += Δx / h

@@ -333,48 +333,64 @@ pub struct ProjectionWorkspace {
     volume: Vec<f64>,
 }
 
-/// Projects every tet into `[(1−c)V₀, (1+e)V₀]`, Gauss–Seidel over the tets, up to
-/// `max_sweeps` sweeps, until no tet violates its range, or until the sweeps stall (see the
-/// module docs). `inv_mass` is 0 for fixed vertices;
+/// The tets the geometric constraint holds: the vertices' inverse masses (0 for fixed
+/// vertices), the tets and their rest volumes `V₀`.
+#[derive(Clone, Copy, Debug)]
+pub struct TetSet<'a> {
+    /// Inverse mass per vertex (0: fixed).
+    pub inv_mass: &'a [f64],
+    /// The tets' vertex indices.
+    pub tets: &'a [[u32; 4]],
+    /// Rest volume per tet, m³.
+    pub rest_volume: &'a [f64],
+}
+
+/// The range `[(1 − compression)·V₀, (1 + expansion)·V₀]` each tet is projected into, and
+/// the most Gauss–Seidel sweeps per projection.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ProjectionLimits {
+    /// Allowed compression `c` in `[0, 1)`.
+    pub compression: f64,
+    /// Allowed expansion `e` in `[0, ∞)`.
+    pub expansion: f64,
+    /// Most sweeps.
+    pub max_sweeps: usize,
+}
+
+/// Projects every tet into `[(1−c)V₀, (1+e)V₀]` (`limits`), Gauss–Seidel over the tets, up
+/// to `max_sweeps` sweeps, until no tet violates its range, or until the sweeps stall (see
+/// the module docs). `inv_mass` is 0 for fixed vertices;
 /// a tet of four fixed vertices is not checked (nothing can move it; the statistics leave it
 /// out).
 /// Returns what it did; positions are updated in place and `dx` (if given) accumulates each
 /// vertex's total displacement.
 pub fn project_volumes(
     x: &mut [DVec3],
-    inv_mass: &[f64],
-    tets: &[[u32; 4]],
-    rest_volume: &[f64],
-    c: f64,
-    e: f64,
-    max_sweeps: usize,
+    set: TetSet<'_>,
+    limits: ProjectionLimits,
     dx: Option<&mut [DVec3]>,
 ) -> ProjectionStats {
-    project_volumes_with(
-        &mut ProjectionWorkspace::default(),
-        x,
-        inv_mass,
-        tets,
-        rest_volume,
-        c,
-        e,
-        max_sweeps,
-        dx,
-    )
+    project_volumes_with(&mut ProjectionWorkspace::default(), x, set, limits, dx)
 }
 
 /// [`project_volumes`] with reusable scratch (no allocation once `ws` has grown).
 pub fn project_volumes_with(
     ws: &mut ProjectionWorkspace,
     x: &mut [DVec3],
-    inv_mass: &[f64],
-    tets: &[[u32; 4]],
-    rest_volume: &[f64],
-    c: f64,
-    e: f64,
-    max_sweeps: usize,
+    set: TetSet<'_>,
+    limits: ProjectionLimits,
     mut dx: Option<&mut [DVec3]>,
 ) -> ProjectionStats {
+    let TetSet {
+        inv_mass,
+        tets,
+        rest_volume,
+    } = set;
+    let ProjectionLimits {
+        compression: c,
+        expansion: e,
+        max_sweeps,
+    } = limits;
     let mut stats = ProjectionStats::default();
     // nothing can move a tet of four fixed vertices: it is not checked (its entry volume is
     // NaN, which is also what a tet at non-finite positions has: that one counts as inside)
@@ -647,7 +663,20 @@ mod tests {
             rest.push(v0);
         }
         let inv = vec![1.0; x.len()];
-        let st = project_volumes(&mut x, &inv, &tets, &rest, c, e, 1, None);
+        let st = project_volumes(
+            &mut x,
+            TetSet {
+                inv_mass: &inv,
+                tets: &tets,
+                rest_volume: &rest,
+            },
+            ProjectionLimits {
+                compression: c,
+                expansion: e,
+                max_sweeps: 1,
+            },
+            None,
+        );
         assert_eq!(st.violating, 3);
         assert_eq!(st.inverted_before, 1);
         assert_eq!(st.remaining, 0);
@@ -703,7 +732,20 @@ mod tests {
         let mut a = x0.clone();
         let last = reference(&mut a, &inv, &tets, &rest, 0.03);
         let mut b = x0.clone();
-        let st = project_volumes(&mut b, &inv, &tets, &rest, 0.03, 0.03, 4, None);
+        let st = project_volumes(
+            &mut b,
+            TetSet {
+                inv_mass: &inv,
+                tets: &tets,
+                rest_volume: &rest,
+            },
+            ProjectionLimits {
+                compression: 0.03,
+                expansion: 0.03,
+                max_sweeps: 4,
+            },
+            None,
+        );
         assert!(st.violating > 50 && last > 0, "{st:?} {last}");
         for (p, q) in a.iter().zip(&b) {
             assert_eq!(
@@ -720,7 +762,20 @@ mod tests {
         x[3] = x[0] + (x[3] - x[0]) * 0.3;
         let inv = [0.0, 1.0, 1.0, 0.0];
         let before = x.clone();
-        let st = project_volumes(&mut x, &inv, &[[0, 1, 2, 3]], &[v0], 0.01, 0.01, 50, None);
+        let st = project_volumes(
+            &mut x,
+            TetSet {
+                inv_mass: &inv,
+                tets: &[[0, 1, 2, 3]],
+                rest_volume: &[v0],
+            },
+            ProjectionLimits {
+                compression: 0.01,
+                expansion: 0.01,
+                max_sweeps: 50,
+            },
+            None,
+        );
         assert_eq!(st.remaining, 0, "{st:?}");
         assert_eq!(x[0], before[0]);
         assert_eq!(x[3], before[3]);
@@ -749,7 +804,20 @@ mod tests {
         let rest = tets.map(|t| vol(&t, &x) * 1.2);
         // up to 16 exact-cubic sweeps into ±3 %
         let project = |x: &mut [DVec3], inv: &[f64], tets: &[[u32; 4]], rest: &[f64]| {
-            project_volumes(x, inv, tets, rest, 0.03, 0.03, 16, None)
+            project_volumes(
+                x,
+                TetSet {
+                    inv_mass: inv,
+                    tets,
+                    rest_volume: rest,
+                },
+                ProjectionLimits {
+                    compression: 0.03,
+                    expansion: 0.03,
+                    max_sweeps: 16,
+                },
+                None,
+            )
         };
         let st = project(&mut x.clone(), &inv, &tets, &rest);
         assert!(st.stalled && st.sweeps == 2, "{st:?}");
@@ -775,12 +843,16 @@ mod tests {
         let v_before = tet_volume(&[x[0], x[1], x[2], x[3]]);
         let st = project_volumes(
             &mut x,
-            &[0.0, 0.0, 0.0, 1.0],
-            &[[0, 1, 2, 3]],
-            &[v0],
-            0.05,
-            0.05,
-            1,
+            TetSet {
+                inv_mass: &[0.0, 0.0, 0.0, 1.0],
+                tets: &[[0, 1, 2, 3]],
+                rest_volume: &[v0],
+            },
+            ProjectionLimits {
+                compression: 0.05,
+                expansion: 0.05,
+                max_sweeps: 1,
+            },
             None,
         );
         assert_eq!(st.capped, 1, "{st:?}");
@@ -797,12 +869,16 @@ mod tests {
         y[3] = y[0] + (y[3] - y[0]) * 0.5;
         let st = project_volumes(
             &mut y,
-            &[1.0; 4],
-            &[[0, 1, 2, 3]],
-            &[v0],
-            0.05,
-            0.05,
-            1,
+            TetSet {
+                inv_mass: &[1.0; 4],
+                tets: &[[0, 1, 2, 3]],
+                rest_volume: &[v0],
+            },
+            ProjectionLimits {
+                compression: 0.05,
+                expansion: 0.05,
+                max_sweeps: 1,
+            },
             None,
         );
         assert_eq!((st.capped, st.remaining), (0, 0), "{st:?}");

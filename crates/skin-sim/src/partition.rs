@@ -25,8 +25,8 @@
 //! counts as moved after it (a conservative recheck, which changes nothing).
 
 use crate::constraint::{
-    ProjectionStats, ProjectionWorkspace, project_tet, project_volumes_with, stalled,
-    violated_bound, violation_units,
+    ProjectionLimits, ProjectionStats, ProjectionWorkspace, TetSet, project_tet,
+    project_volumes_with, stalled, violated_bound, violation_units,
 };
 use crate::forces::tet_volume;
 use glam::DVec3;
@@ -300,19 +300,24 @@ impl Part<'_> {
 /// # Panics
 /// If `part` was built for a mesh with another number of vertices or tets than `x`,
 /// `inv_mass`, `tets` and `rest_volume` (a programming error: build it from the same mesh).
-#[allow(clippy::too_many_arguments)]
 pub fn project_volumes_split(
     ws: &mut SplitWorkspace,
     part: &TetPartition,
     x: &mut [DVec3],
-    inv_mass: &[f64],
-    tets: &[[u32; 4]],
-    rest_volume: &[f64],
-    c: f64,
-    e: f64,
-    max_sweeps: usize,
+    set: TetSet<'_>,
+    limits: ProjectionLimits,
     dx: Option<&mut [DVec3]>,
 ) -> ProjectionStats {
+    let TetSet {
+        inv_mass,
+        tets,
+        rest_volume,
+    } = set;
+    let ProjectionLimits {
+        compression: c,
+        expansion: e,
+        max_sweeps,
+    } = limits;
     let (mv, mt) = part.size();
     assert!(
         x.len() == mv && inv_mass.len() == mv && tets.len() == mt && rest_volume.len() == mt,
@@ -326,17 +331,7 @@ pub fn project_volumes_split(
         || ws.last_violating < ws.min_violating
         || part.fixed.iter().any(|&v| inv_mass[v as usize] != 0.0)
     {
-        let stats = project_volumes_with(
-            &mut ws.serial,
-            x,
-            inv_mass,
-            tets,
-            rest_volume,
-            c,
-            e,
-            max_sweeps,
-            dx,
-        );
+        let stats = project_volumes_with(&mut ws.serial, x, set, limits, dx);
         ws.last_violating = stats.violating;
         return stats;
     }
@@ -506,7 +501,20 @@ mod tests {
     /// statistics and the positions' bits.
     fn serial((x0, inv, tets, rest): &Lattice) -> (ProjectionStats, Vec<[u64; 3]>) {
         let mut x = x0.clone();
-        let st = project_volumes(&mut x, inv, tets, rest, 0.03, 0.03, 4, None);
+        let st = project_volumes(
+            &mut x,
+            TetSet {
+                inv_mass: inv,
+                tets,
+                rest_volume: rest,
+            },
+            ProjectionLimits {
+                compression: 0.03,
+                expansion: 0.03,
+                max_sweeps: 4,
+            },
+            None,
+        );
         (st, bits(&x))
     }
 
@@ -517,7 +525,22 @@ mod tests {
         (x0, inv, tets, rest): &Lattice,
     ) -> (ProjectionStats, Vec<[u64; 3]>) {
         let mut x = x0.clone();
-        let st = project_volumes_split(ws, part, &mut x, inv, tets, rest, 0.03, 0.03, 4, None);
+        let st = project_volumes_split(
+            ws,
+            part,
+            &mut x,
+            TetSet {
+                inv_mass: inv,
+                tets,
+                rest_volume: rest,
+            },
+            ProjectionLimits {
+                compression: 0.03,
+                expansion: 0.03,
+                max_sweeps: 4,
+            },
+            None,
+        );
         (st, bits(&x))
     }
 
@@ -615,7 +638,20 @@ mod tests {
         let otets: Vec<[u32; 4]> = order.iter().map(|&t| tets[t as usize]).collect();
         let orest: Vec<f64> = order.iter().map(|&t| rest[t as usize]).collect();
         let (mut xa, mut da) = (x0.to_vec(), vec![DVec3::ZERO; x0.len()]);
-        let sa = project_volumes(&mut xa, inv, &otets, &orest, 0.03, e, sweeps, Some(&mut da));
+        let sa = project_volumes(
+            &mut xa,
+            TetSet {
+                inv_mass: inv,
+                tets: &otets,
+                rest_volume: &orest,
+            },
+            ProjectionLimits {
+                compression: 0.03,
+                expansion: e,
+                max_sweeps: sweeps,
+            },
+            Some(&mut da),
+        );
         for threads in [1, 2] {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
@@ -627,12 +663,16 @@ mod tests {
                     &mut SplitWorkspace::default(),
                     part,
                     &mut xb,
-                    inv,
-                    tets,
-                    rest,
-                    0.03,
-                    e,
-                    sweeps,
+                    TetSet {
+                        inv_mass: inv,
+                        tets,
+                        rest_volume: rest,
+                    },
+                    ProjectionLimits {
+                        compression: 0.03,
+                        expansion: e,
+                        max_sweeps: sweeps,
+                    },
                     Some(&mut db),
                 )
             });

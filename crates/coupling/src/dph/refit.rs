@@ -139,16 +139,15 @@ impl Dph {
                 }
                 m.leaf[li] = g;
                 let t = leaves[li].triangle as usize;
-                leaf_boxes[li] = compute_leaf(
-                    &mut leaves[li],
-                    triangles[t],
-                    tri_edges[t],
-                    [edge_dir, edge_half],
+                let inputs = LeafInputs {
+                    edge_dir,
+                    edge_half,
                     positions,
                     face_normals,
-                    *band,
-                    *tol,
-                );
+                    band: *band,
+                    tol: *tol,
+                };
+                leaf_boxes[li] = compute_leaf(&mut leaves[li], triangles[t], tri_edges[t], &inputs);
                 let mut node = leaf_node[li];
                 while node != NONE && m.node[node as usize] != g {
                     m.node[node as usize] = g;
@@ -273,16 +272,15 @@ impl Dph {
         let (edge_dir, edge_half) = (&*edge_dir, &*edge_half);
         let leaf_pass = |(leaf, bx): (&mut Leaf, &mut Aabb)| {
             let t = leaf.triangle as usize;
-            *bx = compute_leaf(
-                leaf,
-                triangles[t],
-                tri_edges[t],
-                [edge_dir, edge_half],
+            let inputs = LeafInputs {
+                edge_dir,
+                edge_half,
                 positions,
                 face_normals,
                 band,
                 tol,
-            );
+            };
+            *bx = compute_leaf(leaf, triangles[t], tri_edges[t], &inputs);
         };
         if leaves.len() >= PAR_MIN {
             leaves
@@ -464,20 +462,35 @@ const SIN_MAX: f64 = 0.984_807_753_012_208_f64;
 const COS_MAX: f64 = 0.173_648_177_666_930_33_f64;
 const _: () = assert!(MAX_TILT_DEGREES == 80.0);
 
+/// What every leaf's [`compute_leaf`] reads: per edge its direction and half-angle plane
+/// normal, the surface's positions and face normals, the band and the tolerance.
+#[derive(Clone, Copy)]
+struct LeafInputs<'a> {
+    edge_dir: &'a [DVec3],
+    edge_half: &'a [DVec3],
+    positions: &'a [DVec3],
+    face_normals: &'a [DVec3],
+    band: PrismBand,
+    tol: f64,
+}
+
 /// Recomputes the leaf's planes (face plane and the three half-angle side planes, exact and
 /// unclamped) and corner positions in place, and returns its box ([`leaf_box`], fused so
 /// that edge directions are computed once).
-#[allow(clippy::too_many_arguments)]
 fn compute_leaf(
     leaf: &mut Leaf,
     tri: [u32; 3],
     tri_edges: [u32; 3],
-    [edge_dir, edge_half]: [&[DVec3]; 2],
-    positions: &[DVec3],
-    face_normals: &[DVec3],
-    band: PrismBand,
-    tol: f64,
+    inputs: &LeafInputs<'_>,
 ) -> Aabb {
+    let LeafInputs {
+        edge_dir,
+        edge_half,
+        positions,
+        face_normals,
+        band,
+        tol,
+    } = *inputs;
     let v = gather3(positions, &tri);
     let n = face_normals[leaf.triangle as usize];
     let mut clamped = false;

@@ -3,7 +3,7 @@
 use super::FreeSlots;
 use super::jacobi::jacobi_setup;
 use crate::solve::pcg::CgWorkspace;
-use crate::solve::{CgSettings, SolveError, SolveInfo};
+use crate::solve::{CgSystem, SolveError, SolveInfo};
 use crate::sparse::BlockMatrix;
 use glam::{DMat3, DVec3};
 
@@ -64,15 +64,18 @@ fn upper_solve(
 /// correction `A_ff·e = S(b − A·dv)` from `e = 0` (the same stopping test,
 /// `rᵀP⁻¹r ≤ tol²·(Sb)ᵀP⁻¹(Sb)`). Serial, hence independent of the thread count.
 pub(crate) fn solve_pcg_ssor(
-    a: &BlockMatrix,
-    b: &[DVec3],
-    constrained: &[bool],
+    sys: CgSystem<'_>,
     dv: &mut [DVec3],
-    settings: &CgSettings,
     omega: f64,
     ws: &mut CgWorkspace,
     known: bool,
 ) -> Result<SolveInfo, SolveError> {
+    let CgSystem {
+        a,
+        b,
+        constrained,
+        settings,
+    } = sys;
     let n = a.pattern.n();
     for v in [
         &mut ws.r, &mut ws.c, &mut ws.q, &mut ws.s, &mut ws.t, &mut ws.z,

@@ -36,7 +36,7 @@
 //! result is bit-identical whatever the rayon thread count.
 
 use super::{PatternKey, block_inverse};
-use crate::solve::{CgSettings, SolveError, SolveInfo};
+use crate::solve::{CgSettings, CgSystem, SolveError, SolveInfo};
 use crate::sparse::{BlockMatrix, BlockPattern};
 use glam::{DMat3, DVec3};
 use std::collections::VecDeque;
@@ -520,32 +520,30 @@ fn both<A: Send, B: Send>(
 
 /// Block SSOR-PCG with the bisected preconditioner (module docs); the same filtering,
 /// stopping test and result as [`crate::solve::solve_pcg_with`] up to the preconditioner.
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn solve(
-    a: &BlockMatrix,
-    b: &[DVec3],
-    constrained: &[bool],
+    sys: CgSystem<'_>,
     dv: &mut [DVec3],
-    settings: &CgSettings,
     omega: f64,
     ws: &mut BisectedWorkspace,
     initial_product: Option<&mut Vec<DVec3>>,
 ) -> Result<SolveInfo, SolveError> {
     // One entry into the rayon pool for the whole solve, so the per-iteration joins are cheap.
-    rayon::scope(|_| solve_in_pool(a, b, constrained, dv, settings, omega, ws, initial_product))
+    rayon::scope(|_| solve_in_pool(sys, dv, omega, ws, initial_product))
 }
 
-#[allow(clippy::too_many_arguments)]
 fn solve_in_pool(
-    a: &BlockMatrix,
-    b: &[DVec3],
-    constrained: &[bool],
+    sys: CgSystem<'_>,
     dv: &mut [DVec3],
-    settings: &CgSettings,
     omega: f64,
     ws: &mut BisectedWorkspace,
     initial_product: Option<&mut Vec<DVec3>>,
 ) -> Result<SolveInfo, SolveError> {
+    let CgSystem {
+        a,
+        b,
+        constrained,
+        settings,
+    } = sys;
     let p = &*a.pattern;
     ws.bis.update(&a.pattern, constrained);
     let nf = ws.bis.row.len();

@@ -13,6 +13,7 @@ pub use cholesky::CholeskySolver;
 pub use pcg::{CgWorkspace, solve_pcg, solve_pcg_with};
 
 use crate::sparse::BlockMatrix;
+use glam::DVec3;
 
 /// Why a solve failed.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]
@@ -47,6 +48,16 @@ pub struct SolveInfo {
     pub relative_residual: f64,
     /// Iterative-refinement rounds after the first solve (0: no solver here refines).
     pub refinements: usize,
+}
+
+/// The system one CG solve works on: `A·Δv = b` with the `constrained` rows prescribed,
+/// solved to `settings`.
+#[derive(Clone, Copy)]
+pub(crate) struct CgSystem<'a> {
+    pub(crate) a: &'a BlockMatrix,
+    pub(crate) b: &'a [DVec3],
+    pub(crate) constrained: &'a [bool],
+    pub(crate) settings: &'a CgSettings,
 }
 
 /// Settings of the preconditioned conjugate gradient.

@@ -1,7 +1,7 @@
 //! Preconditioned conjugate gradient with Baraff–Witkin filtering, and the fixed-chunk vector
 //! kernels its passes share.
 
-use super::{CgSettings, Preconditioner, SolveError, SolveInfo};
+use super::{CgSettings, CgSystem, Preconditioner, SolveError, SolveInfo};
 use crate::precond::FreeSlots;
 use crate::precond::jacobi::{jacobi_apply, jacobi_setup};
 use crate::precond::ssor::solve_pcg_ssor;
@@ -160,6 +160,12 @@ pub fn solve_pcg_with(
             got: constrained.len(),
         });
     }
+    let sys = CgSystem {
+        a,
+        b,
+        constrained,
+        settings,
+    };
     let relax = |omega: f64| {
         if omega > 0.0 && omega < 2.0 {
             omega
@@ -169,15 +175,12 @@ pub fn solve_pcg_with(
     };
     match preconditioner {
         Preconditioner::BlockSsor(omega) => {
-            return solve_pcg_ssor(a, b, constrained, dv, settings, relax(omega), ws, known);
+            return solve_pcg_ssor(sys, dv, relax(omega), ws, known);
         }
         Preconditioner::BlockSsorBisected(omega) => {
             return crate::precond::ssor_bisected::solve(
-                a,
-                b,
-                constrained,
+                sys,
                 dv,
-                settings,
                 relax(omega),
                 &mut ws.bisected,
                 known.then_some(&mut ws.initial_product),
