@@ -47,20 +47,34 @@ use snug_numerics::gather::gather3;
 /// Parameters of the exchange.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ContactParams {
-    /// Coulomb friction coefficient μ (static = kinetic).
+    /// Coulomb friction coefficient μ (static = kinetic; default `0.4`).
     pub friction: f64,
-    /// Cloth thickness in m: a cloth point closer than this to the skin is in contact.
+    /// Cloth thickness in m: a cloth point closer than this to the skin is in contact
+    /// (default `0.001`, the floor the runner puts under a fabric's own thickness).
     pub thickness: f64,
     /// Subdivision level of cloth triangles: level `s` tests the `(s+1)(s+2)/2 − 3` interior
-    /// lattice points of barycentric spacing `1/(s+1)` per triangle (0 = vertices only).
+    /// lattice points of barycentric spacing `1/(s+1)` per triangle (0 = vertices only;
+    /// default `1`).
     pub subdivision: u32,
-    /// Apply friction during the garment's fit-in phase too (scenes default to `false`: the
-    /// garment is put on frictionless and slides into place).
+    /// Apply friction during the garment's fit-in phase too (default `false`: the garment is
+    /// put on frictionless and slides into place).
     pub fit_in_friction: bool,
     /// Hold the cloth vertices that press on the skin to their normal velocity in the next
-    /// cloth solve (Baraff–Witkin contact constraints; beyond the paper). Default on in the
-    /// runner: without it a stiff tight garment's implicit step pulls it through the body.
+    /// cloth solve (Baraff–Witkin contact constraints; beyond the paper; default `true`):
+    /// without it a stiff tight garment's implicit step pulls it through the body.
     pub contact_constraints: bool,
+}
+
+impl Default for ContactParams {
+    fn default() -> Self {
+        Self {
+            friction: 0.4,
+            thickness: 0.001,
+            subdivision: 1,
+            fit_in_friction: false,
+            contact_constraints: true,
+        }
+    }
 }
 
 /// What the skin side looks like to the exchange: the skin surface's vertices (surface-local
@@ -408,6 +422,19 @@ pub fn exchange(
     stats
 }
 
+/// The cloth's state [`contact_reactions`] reads, per cloth vertex.
+#[derive(Clone, Copy, Debug)]
+pub struct ClothForces<'a> {
+    /// Internal + gravity force at the corrected positions, N.
+    pub force: &'a [DVec3],
+    /// The cloth's own vertex normals.
+    pub normals: &'a [DVec3],
+    /// Normal stiffness of the garment at the vertex, N/m.
+    pub normal_stiffness: &'a [f64],
+    /// Inverse masses (0 for pinned or handle vertices).
+    pub inv_mass: &'a [f64],
+}
+
 /// The quasi-static contact reaction (module docs, step 4): for every cloth vertex in contact,
 /// the out-of-plane part `r = −f·n_c` of `force` (its internal + gravity force at the corrected
 /// positions), with `n_c` the cloth's own vertex normal — measuring it against the skin's
@@ -418,14 +445,17 @@ pub fn exchange(
 /// as external forces (split by the contacts' barycentric weights, clipped at zero).
 pub fn contact_reactions(
     stats: &mut ExchangeStats,
-    force: &[DVec3],
-    cloth_normals: &[DVec3],
-    cloth_stiffness: &[f64],
-    inv_mass: &[f64],
+    cloth: ClothForces<'_>,
     dph: &Dph,
     skin: &mut SkinSurface,
     cloth_load: &mut [f64],
 ) {
+    let ClothForces {
+        force,
+        normals: cloth_normals,
+        normal_stiffness: cloth_stiffness,
+        inv_mass,
+    } = cloth;
     cloth_load.fill(0.0);
     let tris = dph.triangles();
     if stats.vertex_contacts.is_empty() {

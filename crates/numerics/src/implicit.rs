@@ -286,7 +286,7 @@ impl ImplicitSystem {
 
     /// [`ImplicitSystem::solve`] for one step of a sequence: with [`LinearSolver::Cg`], CG
     /// starts from the Galerkin projection onto the last two solutions
-    /// ([`SubspaceWarmStart`], whose product `A·dv` also spares CG its first one) instead of
+    /// (a Galerkin warm start, whose product `A·dv` also spares CG its first one) instead of
     /// `dv`'s free rows, and the solution is recorded for the next call. With Cholesky it is
     /// [`ImplicitSystem::solve`].
     pub fn solve_warm_started(
@@ -355,11 +355,10 @@ mod tests {
     use super::*;
 
     /// Every CG preconditioner path.
-    const PRECONDITIONERS: [Preconditioner; 4] = [
+    const PRECONDITIONERS: [Preconditioner; 3] = [
         Preconditioner::BlockJacobi,
         Preconditioner::BlockSsor(1.4),
         Preconditioner::BlockSsorBisected(1.4),
-        Preconditioner::BlockSsorBisectedMixed(1.4),
     ];
 
     /// The warm-start tests' system: a 2,500-row SPD strip (large enough for the parallel

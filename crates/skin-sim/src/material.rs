@@ -1,6 +1,5 @@
 //! Tissue material parameters (plain data, serde, documented defaults).
 
-use crate::constraint::LambdaSolve;
 use crate::error::SkinError;
 use serde::{Deserialize, Serialize};
 
@@ -9,7 +8,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LayerMaterial {
-    /// Young's modulus of the edge springs in kPa (default: muscle `20`, fat/dermis `5`).
+    /// Young's modulus of the edge springs in kPa (default `10`; [`TissueMaterial`]'s default
+    /// layers set muscle `20` and fat/dermis `5`).
     /// Spring constant per edge: `k_e = E · Σ_{tets ∋ e} V_t / (2 l_e²)` (docs/model.md).
     pub youngs_modulus_kpa: f64,
     /// Bulk-like modulus of the per-tet volume force in kPa (default `50`):
@@ -84,8 +84,6 @@ pub struct TissueMaterial {
     pub volume_range: VolumeRange,
     /// Turn the geometric constraint off (default `false`).
     pub disable_volume_constraint: bool,
-    /// How λ is solved (default exact cubic).
-    pub lambda_solve: LambdaSolve,
     /// Most Gauss–Seidel sweeps of the geometric constraint per step (default `16`); the sweeps
     /// stop earlier when no tet is outside its range or when they stall
     /// ([`crate::constraint::STALL_RATIO`]).
@@ -113,7 +111,6 @@ impl Default for TissueMaterial {
             gravity_support: true,
             volume_range: VolumeRange::default(),
             disable_volume_constraint: false,
-            lambda_solve: LambdaSolve::ExactCubic,
             constraint_sweeps: 16,
         }
     }

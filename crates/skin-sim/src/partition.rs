@@ -25,8 +25,8 @@
 //! counts as moved after it (a conservative recheck, which changes nothing).
 
 use crate::constraint::{
-    LambdaSolve, ProjectionStats, ProjectionWorkspace, project_tet, project_volumes_with, stalled,
-    violated_bound, violation_units,
+    ProjectionLimits, ProjectionStats, ProjectionWorkspace, TetSet, project_tet,
+    project_volumes_with, stalled, violated_bound, violation_units,
 };
 use crate::forces::tet_volume;
 use glam::DVec3;
@@ -238,7 +238,6 @@ struct Part<'a> {
 struct Phase {
     c: f64,
     e: f64,
-    mode: LambdaSolve,
     /// This phase's stamp (≥ 1, increasing).
     stamp: u32,
     first: bool,
@@ -277,7 +276,7 @@ impl Part<'_> {
                 stats.inverted_before += 1;
             }
             let w = gather4(self.inv, &tet);
-            let Some(mv) = project_tet(&p, &w, v, target, self.rest[t], ph.mode) else {
+            let Some(mv) = project_tet(&p, &w, v, target, self.rest[t]) else {
                 continue;
             };
             stats.capped += usize::from(mv.capped);
@@ -301,20 +300,24 @@ impl Part<'_> {
 /// # Panics
 /// If `part` was built for a mesh with another number of vertices or tets than `x`,
 /// `inv_mass`, `tets` and `rest_volume` (a programming error: build it from the same mesh).
-#[allow(clippy::too_many_arguments)]
 pub fn project_volumes_split(
     ws: &mut SplitWorkspace,
     part: &TetPartition,
     x: &mut [DVec3],
-    inv_mass: &[f64],
-    tets: &[[u32; 4]],
-    rest_volume: &[f64],
-    c: f64,
-    e: f64,
-    mode: LambdaSolve,
-    max_sweeps: usize,
+    set: TetSet<'_>,
+    limits: ProjectionLimits,
     dx: Option<&mut [DVec3]>,
 ) -> ProjectionStats {
+    let TetSet {
+        inv_mass,
+        tets,
+        rest_volume,
+    } = set;
+    let ProjectionLimits {
+        compression: c,
+        expansion: e,
+        max_sweeps,
+    } = limits;
     let (mv, mt) = part.size();
     assert!(
         x.len() == mv && inv_mass.len() == mv && tets.len() == mt && rest_volume.len() == mt,
@@ -328,18 +331,7 @@ pub fn project_volumes_split(
         || ws.last_violating < ws.min_violating
         || part.fixed.iter().any(|&v| inv_mass[v as usize] != 0.0)
     {
-        let stats = project_volumes_with(
-            &mut ws.serial,
-            x,
-            inv_mass,
-            tets,
-            rest_volume,
-            c,
-            e,
-            mode,
-            max_sweeps,
-            dx,
-        );
+        let stats = project_volumes_with(&mut ws.serial, x, set, limits, dx);
         ws.last_violating = stats.violating;
         return stats;
     }
@@ -369,13 +361,7 @@ pub fn project_volumes_split(
     for sweep in 0..max_sweeps.max(1) {
         let first = sweep == 0;
         let stamp = 1 + 2 * sweep as u32;
-        let ph = Phase {
-            c,
-            e,
-            mode,
-            stamp,
-            first,
-        };
+        let ph = Phase { c, e, stamp, first };
         let (counts, iface) = {
             let (x0, x1) = ws.x.split_at_mut(b);
             let (d0, d1) = ws.dx.split_at_mut(b);
@@ -425,11 +411,7 @@ pub fn project_volumes_split(
                 stamp: stamp + 1,
                 ..ph
             };
-            let iface = if large {
-                snug_numerics::awake::serial_awake(|| pi.sweep(iface_phase, &mut stats))
-            } else {
-                pi.sweep(iface_phase, &mut stats)
-            };
+            let iface = pi.sweep(iface_phase, &mut stats);
             (counts, iface)
         };
         let count = counts.0.0 + counts.1.0 + iface.0;
@@ -521,13 +503,16 @@ mod tests {
         let mut x = x0.clone();
         let st = project_volumes(
             &mut x,
-            inv,
-            tets,
-            rest,
-            0.03,
-            0.03,
-            LambdaSolve::ExactCubic,
-            4,
+            TetSet {
+                inv_mass: inv,
+                tets,
+                rest_volume: rest,
+            },
+            ProjectionLimits {
+                compression: 0.03,
+                expansion: 0.03,
+                max_sweeps: 4,
+            },
             None,
         );
         (st, bits(&x))
@@ -544,13 +529,16 @@ mod tests {
             ws,
             part,
             &mut x,
-            inv,
-            tets,
-            rest,
-            0.03,
-            0.03,
-            LambdaSolve::ExactCubic,
-            4,
+            TetSet {
+                inv_mass: inv,
+                tets,
+                rest_volume: rest,
+            },
+            ProjectionLimits {
+                compression: 0.03,
+                expansion: 0.03,
+                max_sweeps: 4,
+            },
             None,
         );
         (st, bits(&x))
@@ -608,10 +596,8 @@ mod tests {
         let frozen = tets.len() - part.tet_order().len();
         assert!(frozen >= 400, "{frozen} frozen tets");
         let lattice = (x0, inv, tets, rest);
-        for mode in [LambdaSolve::ExactCubic, LambdaSolve::Linearised] {
-            let sa = split_is_serial_in_its_order(&part, &lattice, 0.02, mode, 4);
-            assert!(sa.violating > 500 && sa.sweeps > 2, "{sa:?}");
-        }
+        let sa = split_is_serial_in_its_order(&part, &lattice, 0.02, 4);
+        assert!(sa.violating > 500 && sa.sweeps > 2, "{sa:?}");
     }
 
     /// Where the sweeps stall (a lattice squeezed to 85 % inside its fixed boundary cannot get
@@ -634,7 +620,7 @@ mod tests {
         }
         let part = TetPartition::new(&tets, &x0, &inv);
         let lattice = (x0, inv, tets, rest);
-        let sa = split_is_serial_in_its_order(&part, &lattice, 0.03, LambdaSolve::ExactCubic, 16);
+        let sa = split_is_serial_in_its_order(&part, &lattice, 0.03, 16);
         assert!(sa.stalled && sa.sweeps < 16 && sa.remaining > 0, "{sa:?}");
     }
 
@@ -645,7 +631,6 @@ mod tests {
         part: &TetPartition,
         (x0, inv, tets, rest): &Lattice,
         e: f64,
-        mode: LambdaSolve,
         sweeps: usize,
     ) -> ProjectionStats {
         let mut order = part.tet_order().to_vec();
@@ -655,13 +640,16 @@ mod tests {
         let (mut xa, mut da) = (x0.to_vec(), vec![DVec3::ZERO; x0.len()]);
         let sa = project_volumes(
             &mut xa,
-            inv,
-            &otets,
-            &orest,
-            0.03,
-            e,
-            mode,
-            sweeps,
+            TetSet {
+                inv_mass: inv,
+                tets: &otets,
+                rest_volume: &orest,
+            },
+            ProjectionLimits {
+                compression: 0.03,
+                expansion: e,
+                max_sweeps: sweeps,
+            },
             Some(&mut da),
         );
         for threads in [1, 2] {
@@ -675,22 +663,22 @@ mod tests {
                     &mut SplitWorkspace::default(),
                     part,
                     &mut xb,
-                    inv,
-                    tets,
-                    rest,
-                    0.03,
-                    e,
-                    mode,
-                    sweeps,
+                    TetSet {
+                        inv_mass: inv,
+                        tets,
+                        rest_volume: rest,
+                    },
+                    ProjectionLimits {
+                        compression: 0.03,
+                        expansion: e,
+                        max_sweeps: sweeps,
+                    },
                     Some(&mut db),
                 )
             });
-            assert_eq!(sa, sb, "{mode:?}, {threads} threads");
-            assert!(
-                bits(&xa) == bits(&xb),
-                "{mode:?}, {threads} threads: positions"
-            );
-            assert!(bits(&da) == bits(&db), "{mode:?}, {threads} threads: dx");
+            assert_eq!(sa, sb, "{threads} threads");
+            assert!(bits(&xa) == bits(&xb), "{threads} threads: positions");
+            assert!(bits(&da) == bits(&db), "{threads} threads: dx");
         }
         sa
     }
