@@ -5,8 +5,8 @@
 //! `DVec3` the map builds its result through a stack copy whose 16-byte reloads straddle the
 //! 24-byte stores, and each such reload stalls store-to-load forwarding. The array literal
 //! here stays in registers. The values are the same bits either way; the difference is speed
-//! (the skin's whole-object volume over 5,376 faces: 0.157 → 0.037 ms, docs/benchmarks.md,
-//! session 15).
+//! (the skin's whole-object volume over 5,376 faces: 0.037 ms with the literal, 0.157 ms with
+//! the map).
 
 /// `[x[e[0]], x[e[1]], x[e[2]]]`.
 ///

@@ -720,7 +720,7 @@ impl std::fmt::Debug for Scratch {
 /// The numeric factorisation reuses the factor and scratch buffers, so [`CholeskySolver::solve`]
 /// does not allocate. It always uses faer's supernodal kernel, sequentially: on the 3-DOF
 /// block matrices here the auto-selected simplicial kernel was 5–20× slower, and faer's rayon
-/// parallelism slower than sequential on 2 cores (docs/benchmarks.md, "Solvers"); sequential
+/// parallelism slower than sequential on 2 cores (docs/performance.md); sequential
 /// also keeps the result independent of the thread count.
 #[derive(Debug)]
 pub struct CholeskySolver {

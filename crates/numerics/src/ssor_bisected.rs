@@ -8,7 +8,8 @@
 //! the bench arm, 200 of 6,600 on the torso). The halves are balanced by stored blocks. The
 //! rows are ordered half 0, half 1, separator, each in its original order, a half ascending or
 //! descending so that it ends next to the separator (then a forward sweep carries each half's
-//! updates into the separator: torso bench 12.2 → 11.2 CG iterations per step), and the
+//! updates into the separator: 11.2 CG iterations per step on the torso bench, 12.2 with
+//! the halves in one direction), and the
 //! preconditioner is the whole block SSOR of that ordering, `P = (D̃ + L)·D̃⁻¹·(D̃ + U)`,
 //! `D̃ = D/ω`, `U = Lᵀ`. Eisenstat's trick gives `Â·p = t + (D̃ + L)⁻¹·(p − (2 − ω)·D̃·t)`,
 //! `t = (D̃ + U)⁻¹·p`: per iteration one backward sweep (the separator, then the two halves
@@ -26,11 +27,10 @@
 //! separator after the join.) The waits cannot hang: only a join's second closure waits, on
 //! the first, which runs first on the calling thread and never enters rayon itself.
 //!
-//! Until session 14 the halves were split with no separator and the blocks coupling them
-//! were left out of `P` (block Jacobi between the halves): on the skin bench's arm and torso
-//! 32 % and 46 % more CG iterations per step than plain SSOR in the natural order. The
-//! separator's rows (about 3 %) are swept by one thread while the other sweeps its half; the
-//! count is now 1 % and 11 % over plain SSOR's (docs/benchmarks.md, session 14).
+//! The separator's rows (about 3 %) are swept by one thread while the other sweeps its half.
+//! With the separator inside `P` the CG takes 1 % (arm) and 11 % (torso) more iterations per
+//! step than plain SSOR in the natural order; leaving the blocks between the halves out of
+//! `P` (block Jacobi between them) took 32 % and 46 % more (docs/performance.md).
 //!
 //! Each part is swept in a fixed order and the sums are added in a fixed order, so the
 //! result is bit-identical whatever the rayon thread count.
@@ -447,8 +447,8 @@ impl<B: SweepBlocks> Half<'_, B> {
     /// separator's first): the nearest is usually the row swept just before, whose `t` is the
     /// last to be ready, so the chain from row to row runs through one block product instead
     /// of the whole row's sum (the forward sweeps' ascending columns already end at their
-    /// nearest). Measured: the torso's solve median 8.71–8.85 → 8.38–8.43 ms
-    /// (docs/benchmarks.md, session 12).
+    /// nearest). The torso's solve median is 8.38–8.43 ms in this order, 8.71–8.85 ms with
+    /// the nearest column first.
     fn upper(
         &self,
         c: &mut [DVec3],

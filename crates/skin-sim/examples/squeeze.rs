@@ -14,7 +14,7 @@ fn main() -> Result<(), skin_sim::SkinError> {
     let ids = body.skin_vertex_ids();
     let v0 = body.total_volume();
     // N per skin vertex, inward: 0.5 N on about 58 mm² is about 9 kPa, a firm cuff (the skin
-    // bench's load; 3 N, used here before, is about 50 kPa and crushes the tissue onto the bone)
+    // bench's load; 3 N would be about 50 kPa and crush the tissue onto the bone)
     let (band_y, half_width, load) = (0.15, 0.015, 0.5);
     let mut last = skin_sim::constraint::ProjectionStats::default();
     for _ in 0..180 {

@@ -2,7 +2,7 @@
 //! one process, each with its own CG preconditioner, and prints per-phase min / median / mean
 //! for each. Each step of one body runs right after a step of the other, so both see the same
 //! machine: on a VM whose speed drifts within seconds this compares two settings far more
-//! closely than two runs one after the other (docs/benchmarks.md, session 14).
+//! closely than two runs one after the other.
 //!
 //! `cargo run --release -p skin-sim --example step_pair -- [arm|torso] [STEPS] [A] [B]`, where
 //! `A` and `B` are `bisected` (the default preconditioner), `serial` (plain block SSOR),

@@ -7,8 +7,6 @@
 //! incident tets' data, and writes its own matrix blocks, `A_ij = M − h·D − h²·K`, and its
 //! right-hand side `b_i = h·(f_i + h·Σ_j K_ij·v_j)`. No per-slot gather and no scatter: rows
 //! are split into fixed groups of about equal work, and the groups run in parallel with rayon.
-//! (The old two-pass gather stored 168 B per edge and summed per slot over CSR lists; see
-//! docs/benchmarks.md.)
 //!
 //! Every element is evaluated from its vertices in one canonical order, whichever row asks,
 //! and a block is always a sum of symmetric products (`(√α·n)(√α·n)ᵀ`, `(r·g_a)(r·g_b)ᵀ`), so

@@ -96,7 +96,7 @@ pub struct SkinBody {
 const NONE: u32 = u32::MAX;
 
 /// Relaxation of the default block-SSOR preconditioner: 1.4 took the fewest CG iterations
-/// (over 1.0, 1.2, 1.6) on the bench's arm and torso (docs/benchmarks.md, "Skin step").
+/// (over 1.0, 1.2, 1.6) on the bench's arm and torso (docs/performance.md).
 pub const SSOR_OMEGA: f64 = 1.4;
 
 /// The default stopping rule of the skin's PCG: a relative tolerance of 1e-4 on the
@@ -105,8 +105,8 @@ pub const SSOR_OMEGA: f64 = 1.4;
 /// right-hand side is small and the relative test alone asks for errors far below anything
 /// visible. Against the exact Cholesky solve over the 13 shipped scenes, the rule keeps p95
 /// pressure, volume change and p99 indentation within 3–7 % on average, but single-vertex
-/// maxima only within 10 % on average and 52 % at worst (docs/benchmarks.md, "Skin CG stopping
-/// rule" and session 9). The scene runner uses the same rule.
+/// maxima only within 10 % on average and 52 % at worst (docs/performance.md). The scene
+/// runner uses the same rule.
 pub const DEFAULT_CG: CgSettings = CgSettings {
     tolerance: 1e-4,
     max_iterations: 300,
@@ -305,7 +305,7 @@ impl SkinBody {
     }
 
     /// Chooses the linear solver (default: PCG with [`DEFAULT_CG`], warm-started from the
-    /// previous steps' Δv; faster than Cholesky here, see docs/benchmarks.md).
+    /// previous steps' Δv; faster than Cholesky here, see docs/performance.md).
     pub fn set_linear_solver(&mut self, solver: LinearSolver) {
         self.solver = solver;
     }
@@ -313,7 +313,7 @@ impl SkinBody {
     /// Chooses the preconditioner of the PCG solver (default block SSOR on the two halves of
     /// a bisection, swept on two threads, `ω` = [`SSOR_OMEGA`]: about a quarter of block
     /// Jacobi's iterations on the tissue systems; the serial `BlockSsor` takes fewer
-    /// iterations but is slower on two cores: docs/benchmarks.md).
+    /// iterations but is slower on two cores: docs/performance.md).
     pub fn set_preconditioner(&mut self, preconditioner: Preconditioner) {
         self.system.set_preconditioner(preconditioner);
     }

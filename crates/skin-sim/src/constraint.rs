@@ -40,9 +40,9 @@ pub enum LambdaSolve {
 /// The cubic `V(λ)·6 = c0 + c1 λ + c2 λ² + c3 λ³` for the move `x_i + λ d_i`.
 ///
 /// `#[inline]`, as are `solve_lambda_at` and `certified_newton`: the sweeps call them once
-/// per projected tet from another codegen unit, and out of line the cubic's coefficients came
-/// back through memory and were reloaded across the stores (the arm's constraint median
-/// 1.50 → 1.24 ms with the hints alone; docs/benchmarks.md, session 12).
+/// per projected tet from another codegen unit, and out of line the cubic's coefficients go
+/// back through memory and are reloaded across the stores (with the hints the arm's
+/// constraint median is 1.24 ms, without them 1.50 ms).
 #[must_use]
 #[inline]
 pub fn volume_cubic(x: &[DVec3; 4], d: &[DVec3; 4]) -> [f64; 4] {

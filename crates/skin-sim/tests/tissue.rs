@@ -71,7 +71,7 @@ fn degenerate_triangle_is_named() {
 }
 
 /// A tube too fine to build is refused before anything is allocated, with the field named
-/// (it used to abort on a 96 GB allocation).
+/// (building it would ask for a 96 GB allocation).
 #[test]
 fn oversized_tube_is_refused() {
     for (around, along) in [(100_000_000, 40), (usize::MAX / 2, 3), (1500, 300)] {

@@ -199,7 +199,7 @@ impl Dph {
     /// The exact signed closest point of `triangle` to `p`, refined over the one-ring as
     /// [`Dph::query`] finishes (up to four steps to a closer triangle around the closest
     /// point's edge or vertex), with the same sign rule: the part of a query that remains once
-    /// its winning prism is known (the benches measure it, docs/benchmarks.md). Started from
+    /// its winning prism is known (the benches measure it, docs/performance.md). Started from
     /// the answer's triangle it gives [`Dph::query`]'s answer again, unless that query's walk
     /// stopped at its four-step cap. It is a local answer: no prism or band test, and the walk
     /// stops at once when the closest point of `triangle` is interior to its face, so a caller
