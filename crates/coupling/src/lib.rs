@@ -8,8 +8,24 @@
 //! * [`stepper`] — [`CoupledStepper`]: the cloth engine and the skin engine each on their own
 //!   thread, driven over crossbeam channels, synchronised only at collision.
 //!
-//! What it is not: a general collision library (it answers point-vs-skin queries only) or a
-//! self-collision handler for cloth.
+//! What it is not: a general collision library (it answers point-vs-skin queries only), a
+//! self-collision handler for cloth, or either engine: it drives `SkinBody` and `Cloth` through
+//! their public APIs.
+//!
+//! The signed distance of a point 2 mm below one face of a closed tetrahedron:
+//!
+//! ```
+//! use coupling::{Dph, PrismBand};
+//! use glam::DVec3;
+//!
+//! let x = [DVec3::ZERO, DVec3::X, DVec3::Y, DVec3::Z];
+//! let triangles = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]; // counter-clockwise from outside
+//! let dph = Dph::build(&x, &triangles, PrismBand::new(0.005, 0.005)?)?;
+//! let hit = dph.query(DVec3::new(0.25, 0.25, -0.002)).ok_or("outside the band")?;
+//! assert_eq!(hit.triangle, 0);
+//! assert!((hit.signed_distance - 0.002).abs() < 1e-12);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 pub mod dph;
 pub mod exchange;

@@ -21,6 +21,18 @@
 //! All fallible functions return [`OutputError`]; input problems (length
 //! mismatches, out-of-range indices) are errors naming the field, never
 //! panics.
+//!
+//! ```
+//! use glam::DVec3;
+//!
+//! let x = [DVec3::ZERO, DVec3::X, DVec3::Y];
+//! let mut obj = Vec::new();
+//! snug_output::write_obj_to(&mut obj, &x, &[[0, 1, 2]], None)?;
+//! assert!(String::from_utf8(obj)?.contains("f 1 2 3"));
+//! // an index past the vertex list is an error, not a panic
+//! assert!(snug_output::write_obj_to(Vec::new(), &x, &[[0, 1, 3]], None).is_err());
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 pub mod colour;
 pub mod error;
