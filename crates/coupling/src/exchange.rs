@@ -21,8 +21,8 @@
 //!    touching velocities (paper §5.2). Friction acts on velocities only, so a sticking contact
 //!    keeps zero relative velocity after every exchange but still creeps by the one step's
 //!    displacement `g·h²·sin θ` on a slope (1.1 mm per step at dt = 1/60 and 25°); taking that
-//!    displacement back (Bridson et al. 2002) was tried and made squeezed garments jagged, so
-//!    it is not done;
+//!    displacement back (Bridson et al. 2002) makes squeezed garments jagged, so it is not
+//!    done;
 //! 4. (beyond the paper) the quasi-static contact reaction: the compressive normal part
 //!    `r = max(0, −f·n)` of the cloth vertex's internal + gravity force, evaluated at the
 //!    corrected positions ([`contact_reactions`]), is applied to the skin

@@ -780,8 +780,8 @@ struct HoldInputs<'a> {
 /// equilibrium, centimetres inside the body, and only the position correction brings it back;
 /// the band then tunnels, or its vertices, corrected along different facet normals, chatter.
 /// The factor 2 is hysteresis: a held vertex ends at the offset, so it stays held while it
-/// keeps pressing. Friction stays in the exchange (sticking holds were tried: see
-/// docs/model.md).
+/// keeps pressing. Friction stays in the exchange (why the holds are normal-only:
+/// docs/model.md, "Contact").
 fn hold_pressing_vertices(
     inp: HoldInputs<'_>,
     dph: &Dph,
