@@ -21,7 +21,7 @@ use crate::exchange::{
 };
 use cloth_sim::{Cloth, ContactHold};
 use crossbeam_channel::{Receiver, Sender, unbounded};
-use glam::{DMat3, DVec3};
+use glam::{DMat3, DQuat, DVec3};
 use skin_sim::SkinBody;
 use snug_numerics::gather::gather3;
 use snug_numerics::mesh::vertex_normals_into;
@@ -156,6 +156,9 @@ pub struct CoupledStepStats {
 
 enum SkinCmd {
     Step(f64),
+    /// The skeleton's pose at the end of the next step: every tissue vertex's skinned
+    /// position and rotation (see [`SkinBody::set_pose`]).
+    Pose(Vec<DVec3>, Vec<DQuat>),
     Apply(Box<Dph>, Vec<DVec3>, Vec<DVec3>, Vec<DMat3>),
     Snapshot,
     Finish,
@@ -320,6 +323,20 @@ impl CoupledStepper {
             vertex_area,
             steps: 0,
         })
+    }
+
+    /// Sets the skeleton's pose for the next step: `positions` and `rotations` hold every
+    /// tissue vertex's skinned position and skinning rotation at the end of the step (see
+    /// [`SkinBody::set_pose`]). On a rigid skin the whole surface is moved there, with the
+    /// velocity that takes it there in one step.
+    pub fn set_pose(
+        &mut self,
+        positions: Vec<DVec3>,
+        rotations: Vec<DQuat>,
+    ) -> Result<(), CouplingError> {
+        self.skin_tx
+            .send(SkinCmd::Pose(positions, rotations))
+            .map_err(|_| CouplingError::Thread("skin"))
     }
 
     /// One coupled step of `dt` seconds.
@@ -515,6 +532,9 @@ fn skin_worker(
 ) {
     let mut dph = Some(dph);
     let mut steps_done: u64 = 0;
+    // a rigid skin's pending pose and its surface velocities
+    let mut rigid_pose: Option<Vec<DVec3>> = None;
+    let mut rigid_v: Vec<DVec3> = vec![DVec3::ZERO; ids.len()];
     let mut surf_x: Vec<DVec3> = ids.iter().map(|&i| body.x[i as usize]).collect();
     let inv_mass: Vec<f64> = ids
         .iter()
@@ -530,7 +550,16 @@ fn skin_worker(
         match cmd {
             SkinCmd::Step(dt) => {
                 // `SkinBody::step` runs in the pool itself (see `in_pool`).
+                let moved = rigid_pose.is_some();
                 let stats = if rigid {
+                    if let Some(p) = rigid_pose.take() {
+                        for (k, &i) in ids.iter().enumerate() {
+                            rigid_v[k] = (p[i as usize] - body.x[i as usize]) / dt;
+                        }
+                        body.x = p;
+                    } else {
+                        rigid_v.fill(DVec3::ZERO);
+                    }
                     Ok(skin_sim::SkinStepStats::default())
                 } else {
                     body.step(dt)
@@ -550,7 +579,7 @@ fn skin_worker(
                     let _ = tx.send(SkinReply::Failed(CouplingError::Thread("skin")));
                     return;
                 };
-                if !rigid {
+                if !rigid || moved {
                     if let Err(e) = in_pool(|| d.refit(&surf_x)) {
                         let e = match e {
                             DphError::DegenerateTriangle { triangle } => {
@@ -580,16 +609,11 @@ fn skin_worker(
                     }
                 }
                 steps_done += 1;
-                let v: Vec<DVec3> = ids
-                    .iter()
-                    .map(|&i| {
-                        if rigid {
-                            DVec3::ZERO
-                        } else {
-                            body.v[i as usize]
-                        }
-                    })
-                    .collect();
+                let v: Vec<DVec3> = if rigid {
+                    rigid_v.clone()
+                } else {
+                    ids.iter().map(|&i| body.v[i as usize]).collect()
+                };
                 let refit_seconds = t0.elapsed().as_secs_f64();
                 let volume = if rigid {
                     body.total_volume()
@@ -622,6 +646,23 @@ fn skin_worker(
                             }
                         }
                     }
+                }
+            }
+            SkinCmd::Pose(positions, rotations) => {
+                if positions.len() != body.x.len() {
+                    let _ = tx.send(SkinReply::Failed(CouplingError::Skin(
+                        skin_sim::SkinError::KinematicLength {
+                            expected: body.x.len(),
+                            got: positions.len(),
+                        },
+                    )));
+                    return;
+                }
+                if rigid {
+                    rigid_pose = Some(positions);
+                } else if let Err(e) = body.set_pose(&positions, &rotations) {
+                    let _ = tx.send(SkinReply::Failed(e.into()));
+                    return;
                 }
             }
             SkinCmd::Snapshot => {
