@@ -1,5 +1,6 @@
 //! The soft-tissue body of a scene: building it, and reading its skin surface.
 
+use crate::motion::{FigureMotion, bone_vertices, extend_weights, load_rig};
 use crate::scene::{BodyShape, Scene, SolverSpec};
 use anyhow::{Context, Result};
 use glam::DVec3;
@@ -9,6 +10,12 @@ use snug_numerics::implicit::LinearSolver;
 
 /// Builds the soft-tissue body of a scene.
 pub fn build_body(scene: &Scene) -> Result<SkinBody> {
+    Ok(build_figure(scene)?.0)
+}
+
+/// Builds the soft-tissue body of a scene and, when the scene has a motion, the figure's
+/// motion bound to its rig.
+pub fn build_figure(scene: &Scene) -> Result<(SkinBody, Option<FigureMotion>)> {
     let targets = match &scene.body.shape {
         BodyShape::Tube(p) => p.targets().context("in `body.shape`")?,
         BodyShape::MorphTargets {
@@ -18,10 +25,30 @@ pub fn build_body(scene: &Scene) -> Result<SkinBody> {
         } => MorphTargets::from_obj(skeleton, muscle, skin).context("in `body.shape`")?,
     };
     let mut targets = targets;
-    let mut region = scene.body.region.clone();
+    let mut rig = match &scene.body.rig {
+        Some(p) => Some(load_rig(p, targets.skin.positions.len()).context("in `body.rig`")?),
+        None => None,
+    };
+    let mut region = scene
+        .body
+        .region
+        .resolve(&mut |names| match &rig {
+            Some(r) => bone_vertices(
+                r,
+                names,
+                scene.body.bone_margin,
+                &targets.skin.positions,
+                &targets.skin.triangles,
+            ),
+            None => anyhow::bail!("a `Bones` region needs `body.rig`"),
+        })
+        .context("in `body.region`")?;
     for _ in 0..scene.body.refine {
         let (finer, added) = targets.refine(&region);
         region = region.with_midpoints(&added);
+        if let Some(r) = rig.as_mut() {
+            extend_weights(&mut r.weights, &added);
+        }
         targets = finer;
     }
     let mesh = TetLayerBuilder::new(targets)
@@ -36,7 +63,11 @@ pub fn build_body(scene: &Scene) -> Result<SkinBody> {
         SolverSpec::Cg => LinearSolver::Cg(skin_sim::DEFAULT_CG),
         SolverSpec::Cholesky => LinearSolver::Cholesky,
     });
-    Ok(body)
+    let motion = match (&scene.motion, rig) {
+        (Some(spec), Some(rig)) => Some(FigureMotion::new(spec, rig, &body.mesh)?),
+        _ => None,
+    };
+    Ok((body, motion))
 }
 
 /// The rest skin surface of `body` (positions of its skin vertices) and its triangles.

@@ -42,6 +42,7 @@
 pub mod body;
 pub mod fit;
 pub mod garment;
+pub mod motion;
 pub mod outputs;
 pub mod report;
 pub mod scene;

@@ -28,6 +28,9 @@ pub struct Report {
     pub phase_seconds: Phases,
     /// The phases' parts (skin forces + integrator, cloth step, DPH refit, exchange).
     pub phase_detail_seconds: PhaseDetail,
+    /// Per coupled step of a moving figure: penetration, contacts, pressure, volume (empty
+    /// for a still figure).
+    pub series: Vec<StepSample>,
     /// Tissue volume at the end.
     pub volume: VolumeReport,
     /// Contact between garment and skin.
@@ -104,6 +107,8 @@ pub struct PhaseDetail {
     pub dph_refit: f64,
     /// The impulse and friction exchange, s.
     pub exchange: f64,
+    /// Posing and skinning the figure before each step (moving figures), s.
+    pub skinning: f64,
 }
 
 /// The tissue volume at the end of the run.
@@ -188,4 +193,23 @@ pub struct SkinReport {
     pub constraint_stalled_steps: usize,
     /// Tets outside their volume range after the last step's constraint.
     pub tets_outside_range_last_step: usize,
+}
+
+/// One coupled step of a moving figure.
+#[derive(Clone, Debug, Serialize, Default, PartialEq)]
+pub struct StepSample {
+    /// The step (1-based).
+    pub step: usize,
+    /// Simulated time at its end, s.
+    pub t: f64,
+    /// Deepest cloth point below the skin after the exchange, m.
+    pub max_penetration_m: f64,
+    /// Contacts.
+    pub contacts: usize,
+    /// Largest contact pressure on a skin triangle, kPa.
+    pub max_pressure_kpa: f64,
+    /// Tissue volume change from the start, relative.
+    pub volume_change_rel: f64,
+    /// Tets left outside their volume range after the geometric constraint.
+    pub tets_outside_range: usize,
 }

@@ -43,6 +43,110 @@ pub struct Scene {
     /// mean displacement the report gives as `skin.probe_mean_displacement_m` (default none).
     #[serde(default)]
     pub probe: Option<Region>,
+    /// The figure's motion (default none: the figure stands still). Needs `body.rig`.
+    #[serde(default)]
+    pub motion: Option<MotionSpec>,
+}
+
+fn default_bone_margin() -> f64 {
+    0.02
+}
+
+/// A simulation region: skin-sim's regions, or bones of the rig.
+#[derive(Clone, Debug, Deserialize, Default, PartialEq)]
+pub enum RegionSpec {
+    /// Every triangle.
+    #[default]
+    All,
+    /// Triangles whose skin centroid lies in the sphere.
+    Sphere {
+        /// Centre in m.
+        centre: [f64; 3],
+        /// Radius in m.
+        radius: f64,
+    },
+    /// Triangles whose skin centroid lies in the box.
+    Box {
+        /// Lower corner in m.
+        min: [f64; 3],
+        /// Upper corner in m.
+        max: [f64; 3],
+    },
+    /// Triangles all of whose vertices are listed.
+    Vertices(Vec<u32>),
+    /// The skin whose dominant skinning bone is one of these (with `bone_margin`).
+    Bones(Vec<String>),
+    /// Union of regions.
+    Union(Vec<RegionSpec>),
+}
+
+impl RegionSpec {
+    /// Whether the region names bones anywhere.
+    pub fn names_bones(&self) -> bool {
+        match self {
+            RegionSpec::Bones(_) => true,
+            RegionSpec::Union(r) => r.iter().any(RegionSpec::names_bones),
+            _ => false,
+        }
+    }
+
+    /// The skin-sim region, with `Bones` resolved by `bones` (names → vertex list).
+    pub fn resolve(&self, bones: &mut dyn FnMut(&[String]) -> Result<Vec<u32>>) -> Result<Region> {
+        Ok(match self {
+            RegionSpec::All => Region::All,
+            RegionSpec::Sphere { centre, radius } => Region::Sphere {
+                centre: *centre,
+                radius: *radius,
+            },
+            RegionSpec::Box { min, max } => Region::Box {
+                min: *min,
+                max: *max,
+            },
+            RegionSpec::Vertices(v) => Region::Vertices(v.clone()),
+            RegionSpec::Bones(names) => Region::Vertices(bones(names)?),
+            RegionSpec::Union(r) => Region::Union(
+                r.iter()
+                    .map(|x| x.resolve(bones))
+                    .collect::<Result<Vec<_>>>()?,
+            ),
+        })
+    }
+}
+
+/// The figure's motion.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionSpec {
+    /// Where the motion comes from.
+    pub source: MotionSource,
+    /// How the skin follows the bones (default `DualQuaternion`).
+    #[serde(default)]
+    pub skinning: snug_rig::SkinningMethod,
+    /// Simulated time at which the motion (and its ramp from the rest pose) begins, s
+    /// (default 0.5: after the garment's fit-in).
+    #[serde(default = "default_motion_start")]
+    pub start: f64,
+}
+
+fn default_motion_start() -> f64 {
+    0.5
+}
+
+/// Where a motion comes from.
+#[derive(Clone, Debug, Deserialize)]
+pub enum MotionSource {
+    /// A keyframe file (RON `Keyframes(...)`, e.g. `scenes/motions/walk.ron`), relative to the
+    /// scene file.
+    File(PathBuf),
+    /// Keyframes written in the scene.
+    Keyframes(snug_rig::Keyframes),
+    /// A BVH motion-capture file (relative to the scene file) and its joint → bone map.
+    Bvh {
+        /// The BVH file.
+        file: PathBuf,
+        /// Joint names to bone names, scale, looping, ramp.
+        map: snug_rig::BvhMapping,
+    },
 }
 
 fn default_dt() -> f64 {
@@ -67,9 +171,19 @@ pub struct Body {
     /// Non-nesting repair.
     #[serde(default)]
     pub repair: RepairSettings,
-    /// Active simulation region.
+    /// Active simulation region: a region of skin-sim (`All`, `Sphere`, `Box`, `Vertices`,
+    /// `Union`) or `Bones([...])`, the skin whose dominant skinning bone is one of the named
+    /// bones, grown by `bone_margin` (needs `rig`).
     #[serde(default)]
-    pub region: Region,
+    pub region: RegionSpec,
+    /// How far a `Bones` region reaches past the vertices its bones rule, m, along the skin
+    /// (default 0.02).
+    #[serde(default = "default_bone_margin")]
+    pub bone_margin: f64,
+    /// The figure's rig (`rig.json`: skeleton and skinning weights, path relative to the scene
+    /// file); needed by `motion` and by `Bones` regions.
+    #[serde(default)]
+    pub rig: Option<PathBuf>,
     /// Levels of red–green refinement of the surface triangles in `region` before the layers
     /// are built (0–3, default 0): each level splits them into four, so a coarse scanned
     /// body gets finer tissue where the garment sits.
@@ -384,6 +498,18 @@ impl Scene {
                 }
             }
         }
+        if let Some(p) = scene.body.rig.as_mut() {
+            if p.is_relative() {
+                *p = base.join(&*p);
+            }
+        }
+        if let Some(m) = scene.motion.as_mut() {
+            if let MotionSource::File(p) | MotionSource::Bvh { file: p, .. } = &mut m.source {
+                if p.is_relative() {
+                    *p = base.join(&*p);
+                }
+            }
+        }
         if let GarmentShape::Obj(p) | GarmentShape::FittedObj { path: p, .. } =
             &mut scene.garment.shape
         {
@@ -407,6 +533,23 @@ impl Scene {
         }
         if self.steps == 0 || self.steps > 1_000_000 {
             bail!("field `steps` = {}: use 1 to 1,000,000 steps", self.steps);
+        }
+        if (self.motion.is_some() || self.body.region.names_bones()) && self.body.rig.is_none() {
+            bail!(
+                "field `body.rig` is missing: a `motion` or a `Bones` region needs the figure's \
+                 rig (e.g. rig: \"../assets/makehuman/female/rig.json\")"
+            );
+        }
+        if !(self.body.bone_margin >= 0.0 && self.body.bone_margin < 0.5) {
+            bail!(
+                "field `body.bone_margin` = {}: use 0 to 0.5 m",
+                self.body.bone_margin
+            );
+        }
+        if let Some(m) = &self.motion {
+            if !(m.start >= 0.0 && m.start.is_finite()) {
+                bail!("field `motion.start` = {}: use a time ≥ 0 s", m.start);
+            }
         }
         let c = &self.coupling;
         if !(c.friction >= 0.0 && c.friction < 10.0) {

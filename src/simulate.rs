@@ -1,10 +1,10 @@
 //! The coupled step loop: steps the skin and the cloth through the coupling, gathers the
 //! run's metrics into a [`Report`], and hands the final state to the outputs.
 
-use crate::body::{build_body, skin_surface};
+use crate::body::{build_figure, skin_surface};
 use crate::garment::build_cloth_fitted;
 use crate::outputs::{Frames, OutputSet, RigidComparison};
-use crate::report::{GarmentReport, Report, RigidBaseline, SkinReport, VolumeReport};
+use crate::report::{GarmentReport, Report, RigidBaseline, SkinReport, StepSample, VolumeReport};
 use crate::scene::Scene;
 use crate::stats::percentile;
 use anyhow::{Context, Result, bail};
@@ -42,7 +42,7 @@ pub fn run(
     opts: &RunOptions,
     stop: Arc<AtomicBool>,
 ) -> Result<Report> {
-    let body = build_body(scene)?;
+    let (body, mut figure) = build_figure(scene)?;
     let (cloth, band_fit, shell_fit) = build_cloth_fitted(scene, &body)?;
     let fabric = scene.fabric()?;
     let thickness = scene.thickness(&fabric);
@@ -61,12 +61,11 @@ pub fn run(
     let steps = opts.steps.unwrap_or(scene.steps);
     let tets = body.mesh.tets.len();
     let ids = body.skin_vertex_ids();
-    let skin_rest: Vec<DVec3> = ids
+    let skin_bind: Vec<DVec3> = ids
         .iter()
         .map(|&i| body.mesh.positions[i as usize])
         .collect();
     let skin_tris = body.skin_triangles().to_vec();
-    let rest_normals = snug_numerics::mesh::vertex_normals(&skin_rest, &skin_tris);
     let cloth_tris = cloth.triangles.clone();
     let cloth_n = cloth.x.len();
     let repair = body.mesh.repair.clone();
@@ -138,9 +137,27 @@ pub fn run(
             report.interrupted = true;
             break;
         }
+        let t_end = k as f64 * scene.dt;
+        if let Some(f) = figure.as_mut() {
+            let t_pose = Instant::now();
+            let (x, r) = f.pose_at(t_end);
+            stepper.set_pose(x, r)?;
+            report.phase_detail_seconds.skinning += t_pose.elapsed().as_secs_f64();
+        }
         let st = stepper
             .step(scene.dt)
-            .with_context(|| format!("at step {k} (t = {:.3} s)", k as f64 * scene.dt))?;
+            .with_context(|| format!("at step {k} (t = {t_end:.3} s)"))?;
+        if figure.is_some() {
+            report.series.push(StepSample {
+                step: k,
+                t: t_end,
+                max_penetration_m: st.max_penetration,
+                contacts: st.contacts,
+                max_pressure_kpa: st.pressure.iter().copied().fold(0.0, f64::max) / 1e3,
+                volume_change_rel: (st.skin_volume - v0) / v0,
+                tets_outside_range: st.skin_constraint.remaining,
+            });
+        }
         report.phase_seconds.forces_integrator += st.forces_integrator_seconds;
         report.phase_seconds.geometric_constraints += st.geometric_constraint_seconds;
         report.phase_seconds.collision += st.collision_seconds;
@@ -248,6 +265,15 @@ pub fn run(
         max_sink_m: None,
         mean_sink_m: None,
     };
+    // displacements are measured from the rest shape of the final pose
+    let skin_rest: Vec<DVec3> = match figure.as_mut() {
+        Some(f) => {
+            let posed = f.positions_at(done as f64 * scene.dt);
+            ids.iter().map(|&i| posed[i as usize]).collect()
+        }
+        None => skin_bind.clone(),
+    };
+    let rest_normals = snug_numerics::mesh::vertex_normals(&skin_rest, &skin_tris);
     let skin_now = skin_surface(&skin, &skin.x);
     let disp: Vec<f64> = (0..skin_now.len())
         .map(|i| (skin_now[i] - skin_rest[i]).dot(rest_normals[i]))
@@ -256,7 +282,7 @@ pub fn run(
         Some(region) => {
             let region = region.prepared();
             let inside: Vec<usize> = (0..skin_now.len())
-                .filter(|&i| region.contains(skin_rest[i], &[i as u32; 3]))
+                .filter(|&i| region.contains(skin_bind[i], &[i as u32; 3]))
                 .collect();
             let sum: DVec3 = inside.iter().map(|&i| skin_now[i] - skin_rest[i]).sum();
             (

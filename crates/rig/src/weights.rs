@@ -80,6 +80,34 @@ impl SkinWeights {
         self.bones[v][0] as usize
     }
 
+    /// Appends a vertex at the midpoint of vertices `a` and `b` (as mesh refinement adds
+    /// them): the mean of their weights, the four largest kept and renormalised.
+    pub fn push_midpoint(&mut self, a: usize, b: usize) {
+        let mut pairs: Vec<(u16, f64)> = Vec::with_capacity(8);
+        for v in [a, b] {
+            for k in 0..4 {
+                let (bone, w) = (self.bones[v][k], 0.5 * self.weights[v][k]);
+                if w > 0.0 {
+                    match pairs.iter_mut().find(|p| p.0 == bone) {
+                        Some(p) => p.1 += w,
+                        None => pairs.push((bone, w)),
+                    }
+                }
+            }
+        }
+        pairs.sort_by(|x, y| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0)));
+        pairs.truncate(4);
+        let sum: f64 = pairs.iter().map(|p| p.1).sum();
+        let mut bones = [0u16; 4];
+        let mut weights = [0.0; 4];
+        for (k, p) in pairs.iter().enumerate() {
+            bones[k] = p.0;
+            weights[k] = p.1 / sum;
+        }
+        self.bones.push(bones);
+        self.weights.push(weights);
+    }
+
     /// An error unless there is one weight list per vertex of a `mesh_vertices` mesh.
     pub fn check_vertex_count(&self, mesh_vertices: usize) -> Result<(), RigError> {
         if self.len() != mesh_vertices {
@@ -102,6 +130,16 @@ mod tests {
         assert_eq!(w.bones(0)[..2], [0, 1]);
         assert_eq!(w.dominant(0), 0);
         assert!((w.weights(0).iter().sum::<f64>() - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn midpoints_blend_their_ends() {
+        let mut w = SkinWeights::from_pairs(&[vec![(0.0, 1.0)], vec![(0.0, 0.5), (1.0, 0.5)]], 2)
+            .expect("ok");
+        w.push_midpoint(0, 1);
+        assert_eq!(w.len(), 3);
+        assert_eq!(w.bones(2)[..2], [0, 1]);
+        assert!((w.weights(2)[0] - 0.75).abs() < 1e-15 && (w.weights(2)[1] - 0.25).abs() < 1e-15);
     }
 
     #[test]

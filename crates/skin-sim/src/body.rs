@@ -452,12 +452,14 @@ impl SkinBody {
         };
         self.system.set_step_size(h);
         self.assembly.assemble(&mut self.system, h, &inputs);
-        // implicit external stiffness (e.g. a garment's normal stiffness at contacts)
+        // implicit external stiffness (e.g. a garment's normal stiffness at contacts), acting
+        // on the velocity relative to the pose's: a garment held on a moving limb moves with it
         for (l, &g) in self.dofs.iter().enumerate() {
             let ke = self.external_stiffness[g as usize];
             if ke != DMat3::ZERO {
                 let ds = self.system.pattern().diag_slot(l);
-                self.system.add_dfdx(l, ds, ke, self.v[g as usize]);
+                let v = self.v[g as usize] - self.pose_frame_velocity(g as usize, h);
+                self.system.add_dfdx(l, ds, ke, v);
             }
         }
     }

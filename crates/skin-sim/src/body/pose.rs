@@ -33,6 +33,8 @@ pub const GRAVITY: DVec3 = DVec3::new(0.0, -9.81, 0.0);
 pub(super) struct PoseState {
     /// Where every vertex of the skinned rest mesh is at the end of the next step.
     pub target: Vec<DVec3>,
+    /// Where it was at the end of the last step (the bind shape before the first pose).
+    pub previous: Vec<DVec3>,
     /// Each vertex's skinning rotation (turns its gravity support).
     pub rotation: Vec<DQuat>,
     /// Whether `target` is new (set since the last step).
@@ -73,6 +75,11 @@ impl SkinBody {
             });
         }
         let pose = self.pose.as_mut().expect("set above");
+        if pose.target.is_empty() {
+            pose.previous.clone_from(&self.mesh.positions);
+        } else {
+            std::mem::swap(&mut pose.previous, &mut pose.target);
+        }
         pose.target.clear();
         pose.target.extend_from_slice(positions);
         pose.rotation.clear();
@@ -114,6 +121,16 @@ impl SkinBody {
         match &self.pose {
             Some(p) if p.pending => Some((p.target[vertex] - self.x[vertex]) / h),
             _ => None,
+        }
+    }
+
+    /// The velocity with which the pose carries `vertex` over this step of `h` s (zero for a
+    /// still figure): the frame in which external stiffnesses (a garment held on the skin)
+    /// act.
+    pub(super) fn pose_frame_velocity(&self, vertex: usize, h: f64) -> DVec3 {
+        match &self.pose {
+            Some(p) if p.pending => (p.target[vertex] - p.previous[vertex]) / h,
+            _ => DVec3::ZERO,
         }
     }
 

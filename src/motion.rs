@@ -1,0 +1,225 @@
+//! The figure's motion: its rig, the skinning of the tissue layers, and the pose handed to
+//! the skin engine before each step.
+
+use crate::scene::{MotionSource, MotionSpec};
+use anyhow::{Context, Result, bail};
+use glam::{DQuat, DVec3};
+use skin_sim::TissueMesh;
+use snug_rig::{
+    Bvh, Keyframes, Motion, Rig, RigidTransform, SkinWeights, SkinningMethod, skin_points,
+    skin_rotations,
+};
+use std::collections::BinaryHeap;
+use std::path::Path;
+
+/// The largest keyframe file read, bytes.
+const MAX_KEYFRAME_BYTES: u64 = 16 << 20;
+
+/// Poses sampled per second of motion when a motion is checked for inverted tets.
+const CHECK_SAMPLES_PER_SECOND: f64 = 30.0;
+
+/// A rigged figure in motion: what the runner needs each step.
+#[derive(Debug)]
+pub struct FigureMotion {
+    rig: Rig,
+    motion: Motion,
+    method: SkinningMethod,
+    start: f64,
+    /// The tissue mesh's bind positions (all three layers).
+    rest: Vec<DVec3>,
+    transforms: Vec<RigidTransform>,
+}
+
+/// Reads a keyframe motion file.
+fn read_keyframes(path: &Path) -> Result<Keyframes> {
+    use std::io::Read;
+    let file = std::fs::File::open(path)
+        .with_context(|| format!("cannot read motion file {}", path.display()))?;
+    let mut text = String::new();
+    file.take(MAX_KEYFRAME_BYTES + 1)
+        .read_to_string(&mut text)
+        .with_context(|| format!("cannot read motion file {}", path.display()))?;
+    if text.len() as u64 > MAX_KEYFRAME_BYTES {
+        bail!(
+            "motion file {} is larger than {} MB; is it the right file?",
+            path.display(),
+            MAX_KEYFRAME_BYTES >> 20
+        );
+    }
+    let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
+    ron::Options::default().from_str(text).map_err(|e| {
+        anyhow::anyhow!(
+            "{}:{}:{}: {} (a motion file holds `Keyframes(duration: .., tracks: [..])`; see docs/motions.md)",
+            path.display(),
+            e.span.start.line,
+            e.span.start.col,
+            e.code
+        )
+    })
+}
+
+impl FigureMotion {
+    /// Binds a scene's motion to the figure's rig and checks that no sampled pose inverts a
+    /// tet of the skinned rest mesh.
+    pub fn new(spec: &MotionSpec, rig: Rig, mesh: &TissueMesh) -> Result<Self> {
+        let motion = match &spec.source {
+            MotionSource::File(p) => read_keyframes(p)?
+                .bind(&rig.skeleton)
+                .with_context(|| format!("in motion file {}", p.display()))?,
+            MotionSource::Keyframes(k) => k.bind(&rig.skeleton).context("in `motion.source`")?,
+            MotionSource::Bvh { file, map } => {
+                Bvh::from_file(file)?
+                    .retarget(&rig.skeleton, map)
+                    .with_context(|| format!("mapping BVH file {} onto the rig", file.display()))?
+            }
+        };
+        let mut fm = FigureMotion {
+            transforms: Vec::with_capacity(rig.skeleton.len()),
+            rig,
+            motion,
+            method: spec.skinning,
+            start: spec.start,
+            rest: mesh.positions.clone(),
+        };
+        fm.check_poses(mesh)?;
+        Ok(fm)
+    }
+
+    /// The skinned positions of every tissue vertex at simulated time `t`.
+    pub fn positions_at(&mut self, t: f64) -> Vec<DVec3> {
+        let pose = self.motion.sample((t - self.start).max(0.0));
+        self.rig
+            .skeleton
+            .skinning_transforms(&pose, &mut self.transforms);
+        let mut out = vec![DVec3::ZERO; self.rest.len()];
+        skin_points(
+            self.method,
+            &self.rig.weights,
+            &self.transforms,
+            &self.rest,
+            &mut out,
+        );
+        out
+    }
+
+    /// The skinned positions and rotations of every tissue vertex at simulated time `t`.
+    pub fn pose_at(&mut self, t: f64) -> (Vec<DVec3>, Vec<DQuat>) {
+        let x = self.positions_at(t);
+        let mut r = vec![DQuat::IDENTITY; self.rest.len()];
+        skin_rotations(&self.rig.weights, &self.transforms, &mut r);
+        (x, r)
+    }
+
+    /// Simulated time of the motion's end (one cycle of a looped one), s.
+    pub fn end_time(&self) -> f64 {
+        self.start + self.motion.ramp().max(0.0) + self.motion.duration()
+    }
+
+    /// Samples the motion and refuses it if any pose inverts a tet of the skinned rest mesh
+    /// (the skinning cannot follow that pose: a joint bent past what the weights allow).
+    fn check_poses(&mut self, mesh: &TissueMesh) -> Result<()> {
+        let span = self.motion.ramp() + self.motion.duration();
+        let n = ((span * CHECK_SAMPLES_PER_SECOND).ceil() as usize).clamp(2, 2000);
+        for s in 0..=n {
+            let t = self.start + span * s as f64 / n as f64;
+            let x = self.positions_at(t);
+            for (k, tet) in mesh.tets.iter().enumerate() {
+                let [a, b, c, d] = tet.map(|i| x[i as usize]);
+                let v = (b - a).dot((c - a).cross(d - a)) / 6.0;
+                if v.is_nan() || v <= 0.0 {
+                    let surf = mesh.tet_triangle[k];
+                    let tri = mesh.surface_triangles[surf as usize];
+                    let bone = self.rig.weights.dominant(tri[0] as usize);
+                    bail!(
+                        "the motion inverts the skinned tissue at t = {t:.2} s: tet {k} (under \
+                         skin triangle {surf}, near bone `{}`, at {:.3?} m) has volume {v:.2e} m³; \
+                         bend that joint less or check the rig's weights there",
+                        self.rig.skeleton.names()[bone],
+                        a.to_array()
+                    );
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The figure's rig, checked against its skin surface.
+pub fn load_rig(path: &Path, skin_vertices: usize) -> Result<Rig> {
+    let rig = Rig::from_json_file(path)?;
+    rig.weights
+        .check_vertex_count(skin_vertices)
+        .with_context(|| format!("rig {}", path.display()))?;
+    Ok(rig)
+}
+
+/// The skin vertices whose dominant bone is one of `names`, grown by `margin` metres along the
+/// surface's edges.
+pub fn bone_vertices(
+    rig: &Rig,
+    names: &[String],
+    margin: f64,
+    positions: &[DVec3],
+    triangles: &[[u32; 3]],
+) -> Result<Vec<u32>> {
+    let mut wanted = vec![false; rig.skeleton.len()];
+    for n in names {
+        wanted[rig.skeleton.require(n, "region `Bones`")?] = true;
+    }
+    let nv = positions.len();
+    let mut adjacency: Vec<Vec<u32>> = vec![Vec::new(); nv];
+    for t in triangles {
+        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+            adjacency[a as usize].push(b);
+            adjacency[b as usize].push(a);
+        }
+    }
+    // Dijkstra from every ruled vertex, out to `margin`
+    #[derive(PartialEq)]
+    struct Item(f64, u32);
+    impl Eq for Item {}
+    impl PartialOrd for Item {
+        fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+            Some(self.cmp(o))
+        }
+    }
+    impl Ord for Item {
+        fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+            o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
+        }
+    }
+    let mut dist = vec![f64::INFINITY; nv];
+    let mut heap = BinaryHeap::new();
+    for v in 0..nv {
+        if wanted[rig.weights.dominant(v)] {
+            dist[v] = 0.0;
+            heap.push(Item(0.0, v as u32));
+        }
+    }
+    if heap.is_empty() {
+        bail!("region `Bones({names:?})`: no skin vertex is ruled by these bones");
+    }
+    while let Some(Item(d, v)) = heap.pop() {
+        if d > dist[v as usize] {
+            continue;
+        }
+        for &w in &adjacency[v as usize] {
+            let nd = d + positions[v as usize].distance(positions[w as usize]);
+            if nd <= margin && nd < dist[w as usize] {
+                dist[w as usize] = nd;
+                heap.push(Item(nd, w));
+            }
+        }
+    }
+    Ok((0..nv as u32)
+        .filter(|&v| dist[v as usize].is_finite())
+        .collect())
+}
+
+/// Extends surface weights to the vertices refinement added (`(vertex, [a, b])`, in order).
+pub fn extend_weights(weights: &mut SkinWeights, midpoints: &[skin_sim::refine::Midpoint]) {
+    for m in midpoints {
+        debug_assert_eq!(m.vertex as usize, weights.len());
+        weights.push_midpoint(m.parents[0] as usize, m.parents[1] as usize);
+    }
+}
