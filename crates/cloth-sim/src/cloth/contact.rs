@@ -1,0 +1,53 @@
+//! Contact holds: per-step velocity constraints a coupling layer sets on pressing vertices.
+
+use super::Cloth;
+use glam::DVec3;
+use snug_numerics::implicit::DirectionConstraint;
+
+/// A contact hold for one cloth step (see [`Cloth::set_contact_constraints`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactHold {
+    /// The cloth vertex.
+    pub vertex: u32,
+    /// The body's outward surface normal there.
+    pub normal: DVec3,
+    /// The velocity to end the step with, m/s (only its normal part unless `stick`).
+    pub velocity: DVec3,
+    /// Hold all three directions (static friction) instead of only the normal one.
+    pub stick: bool,
+}
+
+impl Cloth {
+    /// Contact constraints for the next step only (Baraff & Witkin 1998 §5.3). Each
+    /// [`ContactHold`] ends the step with velocity `velocity` along its normal (a sliding
+    /// contact, free in the tangent plane) or in full (`stick`: a static-friction contact
+    /// moving with the body). A coupling layer passes the vertices pressing on a body, so the
+    /// implicit solve cannot pull a tight garment through, or along, the surface it lies on in
+    /// one step; the force each hold needed is read back with [`Cloth::contact_forces`].
+    /// Pinned vertices, out-of-range indices and non-finite entries are ignored; the list is
+    /// cleared by [`Cloth::step`].
+    pub fn set_contact_constraints(&mut self, holds: impl IntoIterator<Item = ContactHold>) {
+        self.contacts.clear();
+        for h in holds {
+            let k = h.vertex as usize;
+            if k >= self.x.len() || self.constrained[k] || !h.velocity.is_finite() {
+                continue;
+            }
+            let Some(n) = h.normal.try_normalize() else {
+                continue;
+            };
+            self.contacts.push(DirectionConstraint {
+                vertex: h.vertex,
+                normal: if h.stick { None } else { Some(n) },
+                dv: h.velocity - self.v[k],
+            });
+        }
+    }
+
+    /// The force each contact hold of the last step exerted on its vertex, N (`(vertex,
+    /// force)`; empty if the step had none).
+    #[must_use]
+    pub fn contact_forces(&self) -> &[(u32, DVec3)] {
+        &self.contact_forces
+    }
+}
