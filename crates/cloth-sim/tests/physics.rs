@@ -373,7 +373,7 @@ fn report_cg_iterations() {
 
 /// Contact holds (what the coupling passes for vertices resting on a body): a cloth held along
 /// +Y at every vertex with zero end velocity does not fall, keeps its in-plane freedom, and
-/// the holds' forces carry exactly its weight; sticking holds fix all three directions.
+/// the holds' forces carry exactly its weight.
 #[test]
 fn contact_holds_carry_the_weight_and_keep_the_tangent_plane_free() {
     use cloth_sim::ContactHold;
@@ -392,15 +392,12 @@ fn contact_holds_carry_the_weight_and_keep_the_tangent_plane_free() {
     for v in &mut c.v {
         *v = DVec3::new(0.1, 0.0, 0.0);
     }
-    let hold = |stick: bool| {
-        (0..n).map(move |i| ContactHold {
-            vertex: i,
-            normal: DVec3::Y,
-            velocity: DVec3::ZERO,
-            stick,
-        })
-    };
-    c.set_contact_constraints(hold(false));
+    let hold = (0..n).map(|i| ContactHold {
+        vertex: i,
+        normal: DVec3::Y,
+        velocity: DVec3::ZERO,
+    });
+    c.set_contact_constraints(hold);
     c.step(1.0 / 60.0).expect("step");
     assert!(c.v.iter().all(|v| v.y.abs() < 1e-12), "held vertices fell");
     assert!(
@@ -414,10 +411,6 @@ fn contact_holds_carry_the_weight_and_keep_the_tangent_plane_free() {
         (carried.y - weight).abs() < 1e-9 * weight && carried.x.abs() < 1e-9 * weight,
         "holds carry {carried:?}, weight {weight}"
     );
-    // Sticking holds: the body's velocity in full.
-    c.set_contact_constraints(hold(true));
-    c.step(1.0 / 60.0).expect("step");
-    assert!(c.v.iter().all(|v| v.length() < 1e-12));
     // Holds last one step only.
     c.step(1.0 / 60.0).expect("step");
     assert!(c.contact_forces().is_empty());

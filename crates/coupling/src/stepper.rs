@@ -811,7 +811,6 @@ fn hold_pressing_vertices(
             vertex: i as u32,
             normal: n,
             velocity: inp.cloth_v[i] + (normal_speed - inp.cloth_v[i].dot(n)) * n,
-            stick: false,
         });
     }
 }

@@ -11,17 +11,14 @@ pub struct ContactHold {
     pub vertex: u32,
     /// The body's outward surface normal there.
     pub normal: DVec3,
-    /// The velocity to end the step with, m/s (only its normal part unless `stick`).
+    /// The velocity to end the step with, m/s (only its normal part is held).
     pub velocity: DVec3,
-    /// Hold all three directions (static friction) instead of only the normal one.
-    pub stick: bool,
 }
 
 impl Cloth {
     /// Contact constraints for the next step only (Baraff & Witkin 1998 §5.3). Each
     /// [`ContactHold`] ends the step with velocity `velocity` along its normal (a sliding
-    /// contact, free in the tangent plane) or in full (`stick`: a static-friction contact
-    /// moving with the body). A coupling layer passes the vertices pressing on a body, so the
+    /// contact, free in the tangent plane). A coupling layer passes the vertices pressing on a body, so the
     /// implicit solve cannot pull a tight garment through, or along, the surface it lies on in
     /// one step; the force each hold needed is read back with [`Cloth::contact_forces`].
     /// Pinned vertices, out-of-range indices and non-finite entries are ignored; the list is
@@ -38,7 +35,7 @@ impl Cloth {
             };
             self.contacts.push(DirectionConstraint {
                 vertex: h.vertex,
-                normal: if h.stick { None } else { Some(n) },
+                normal: Some(n),
                 dv: h.velocity - self.v[k],
             });
         }
