@@ -150,18 +150,29 @@ fn outer(a: DVec3, b: DVec3) -> DMat3 {
     DMat3::from_cols(a * b.x, a * b.y, a * b.z)
 }
 
-/// Adds one scalar condition `C` with gradient `g` (and optional Hessian term) to `out`.
+/// One scalar condition of a triangle: its stiffness, damping, value and gradient.
+#[derive(Clone, Copy)]
+struct Condition {
+    /// Stiffness `k` (× area), N/m.
+    k: f64,
+    /// Damping `kd` (× area), N·s/m.
+    kd: f64,
+    /// The value `C`.
+    c: f64,
+    /// Its gradient `∂C/∂xᵢ`.
+    g: [DVec3; 3],
+}
+
+/// Adds one scalar condition (and, if given, its Hessian term `curvature(i, j)`) at velocities
+/// `v` to `out`.
 #[inline]
 fn add_condition(
     out: &mut ElementEval<3>,
-    k: f64,
-    kd: f64,
-    c: f64,
-    g: &[DVec3; 3],
+    cond: Condition,
     v: &[DVec3; 3],
-    curvature: impl Fn(usize, usize) -> DMat3,
-    with_curvature: bool,
+    curvature: Option<impl Fn(usize, usize) -> DMat3>,
 ) {
+    let Condition { k, kd, c, g } = cond;
     out.energy += 0.5 * k * c * c;
     let cdot = g[0].dot(v[0]) + g[1].dot(v[1]) + g[2].dot(v[2]);
     let s = k * c + kd * cdot;
@@ -170,7 +181,7 @@ fn add_condition(
         for j in 0..3 {
             let gg = outer(g[i], g[j]);
             let mut kij = -k * gg;
-            if with_curvature {
+            if let Some(curvature) = &curvature {
                 kij -= k * c * curvature(i, j);
             }
             out.dfdx[i][j] += kij;
@@ -242,28 +253,33 @@ pub fn membrane(
             Jacobian::Exact => true,
             Jacobian::Definite => c > 0.0,
         };
+        let cond = Condition {
+            k: k * area,
+            kd: kd * area,
+            c,
+            g,
+        };
         add_condition(
             &mut out,
-            k * area,
-            kd * area,
-            c,
-            &g,
+            cond,
             v,
-            |i, j| p * (co[i] * co[j]),
-            keep,
+            keep.then_some(|i, j| p * (co[i] * co[j])),
         );
     }
     let c = wu.dot(wv);
     let g = shear_gradient(&al, &be, wu, wv);
+    let cond = Condition {
+        k: m.k_shear * area,
+        kd: m.d_shear * area,
+        c,
+        g,
+    };
     add_condition(
         &mut out,
-        m.k_shear * area,
-        m.d_shear * area,
-        c,
-        &g,
+        cond,
         v,
-        |i, j| DMat3::from_diagonal(DVec3::splat(al[i] * be[j] + be[i] * al[j])),
-        jac == Jacobian::Exact,
+        (jac == Jacobian::Exact)
+            .then_some(|i, j| DMat3::from_diagonal(DVec3::splat(al[i] * be[j] + be[i] * al[j]))),
     );
     out
 }

@@ -2,7 +2,7 @@
 
 use super::panels::{Panels, divisions};
 use super::seams::seam_closing_moves;
-use super::tube::{TubeSize, add_tube};
+use super::tube::{TubePanel, TubeSize, add_tube};
 use super::{Garment, Placement};
 use crate::error::{ClothError, bad, positive};
 use glam::DVec3;
@@ -72,16 +72,15 @@ pub fn trousers(
         bottom_circumference: size.hip,
         length: size.rise,
     };
-    let gy = add_tube(
-        &mut p,
-        &mut seams,
-        placement.centre,
-        DVec3::ZERO,
+    let yoke = TubePanel {
+        top: placement.centre,
+        lean: DVec3::ZERO,
         frame,
-        yoke,
+        size: yoke,
         nu,
         resolution,
-    )?;
+    };
+    let gy = add_tube(&mut p, &mut seams, &yoke)?;
     let ny = p.pos.len() / (nu + 1) - 1;
     let leg = TubeSize {
         top_circumference: size.thigh,
@@ -95,26 +94,24 @@ pub fn trousers(
             .map_or((0.5 * size.hip / TAU).max(size.thigh / TAU), |s| 0.5 * s);
     let lean = e1 * size.leg_splay_deg.to_radians().tan();
     let n0 = p.pos.len();
-    let ga = add_tube(
-        &mut p,
-        &mut seams,
-        leg_top + off,
+    let leg = TubePanel {
+        top: leg_top + off,
         lean,
         frame,
-        leg,
-        m,
+        size: leg,
+        nu: m,
         resolution,
-    )?;
+    };
+    let ga = add_tube(&mut p, &mut seams, &leg)?;
     let nl = (p.pos.len() - n0) / (m + 1) - 1;
     let gb = add_tube(
         &mut p,
         &mut seams,
-        leg_top - off,
-        -lean,
-        frame,
-        leg,
-        m,
-        resolution,
+        &TubePanel {
+            top: leg_top - off,
+            lean: -lean,
+            ..leg
+        },
     )?;
     // Outer arcs to the yoke's bottom ring (row 0 of the yoke is its hem).
     for k in 0..=half {

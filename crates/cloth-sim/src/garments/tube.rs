@@ -18,19 +18,39 @@ pub struct TubeSize {
     pub length: f64,
 }
 
-/// Adds one conical tube panel (top at `top`, hanging down the axis), seam at the back. Its
-/// ring centres shift by `lean` per metre down (a leg leaning out; zero for a straight tube).
-#[allow(clippy::too_many_arguments)]
+/// One conical tube panel of a generated garment (a tube, a trouser yoke or leg).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct TubePanel {
+    /// Centre of the top ring, m.
+    pub(super) top: DVec3,
+    /// How far the ring centres shift per metre down (a leg leaning out; zero for a straight
+    /// tube).
+    pub(super) lean: DVec3,
+    /// The placement's frame `(axis, e1, e2)` ([`Placement::frame`]).
+    pub(super) frame: (DVec3, DVec3, DVec3),
+    /// The cone's sizes.
+    pub(super) size: TubeSize,
+    /// Columns around the ring.
+    pub(super) nu: usize,
+    /// Target edge length, m (sets the rows along the length).
+    pub(super) resolution: f64,
+}
+
+/// Adds one conical tube panel (top at `tp.top`, hanging down the axis) to `p`, seam at the
+/// back (its pairs added to `seams`).
 pub(super) fn add_tube(
     p: &mut Panels,
     seams: &mut Vec<[u32; 2]>,
-    top: DVec3,
-    lean: DVec3,
-    frame: (DVec3, DVec3, DVec3),
-    size: TubeSize,
-    nu: usize,
-    resolution: f64,
+    tp: &TubePanel,
 ) -> Result<Grid, ClothError> {
+    let TubePanel {
+        top,
+        lean,
+        frame,
+        size,
+        nu,
+        resolution,
+    } = *tp;
     positive("top_circumference", size.top_circumference)?;
     positive("bottom_circumference", size.bottom_circumference)?;
     let nv = divisions("length", size.length, resolution, 1)?;
@@ -78,16 +98,15 @@ pub fn tube(size: TubeSize, resolution: f64, placement: Placement) -> Result<Gar
     )?;
     let mut p = Panels::default();
     let mut seams = Vec::new();
-    let g = add_tube(
-        &mut p,
-        &mut seams,
-        placement.centre,
-        DVec3::ZERO,
+    let tp = TubePanel {
+        top: placement.centre,
+        lean: DVec3::ZERO,
         frame,
         size,
         nu,
         resolution,
-    )?;
+    };
+    let g = add_tube(&mut p, &mut seams, &tp)?;
     let nv = (p.pos.len() / (nu + 1)) - 1;
     let pins = (0..4).map(|k| g.at(k * nu / 4, nv)).collect();
     Ok(p.finish("tube", seams, pins, placement))
