@@ -1,7 +1,6 @@
 //! Fabrics in physical units, with named presets (sources in `docs/fabrics.md`).
 
 use crate::error::{ClothError, positive};
-use serde::{Deserialize, Serialize};
 
 /// A fabric's mechanical constants, all in SI units.
 ///
@@ -13,8 +12,9 @@ use serde::{Deserialize, Serialize};
 /// `(name: "my-twill", stretch_warp: 8000, stretch_weft: 5000, shear: 60, bending: 2e-5,
 /// density: 0.25, thickness: 5e-4)`; unknown fields are rejected. Call [`Fabric::validate`]
 /// on values read from a file (the builder does).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct Fabric {
     /// Free-form name (used in messages).
     pub name: String,

@@ -49,6 +49,7 @@ mod error;
 pub mod fabric;
 pub mod forces;
 pub mod garments;
+mod par;
 mod params;
 mod solver;
 

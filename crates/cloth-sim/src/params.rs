@@ -2,12 +2,13 @@
 
 use crate::error::{ClothError, bad, non_negative, positive};
 use glam::DVec3;
-use serde::{Deserialize, Serialize};
 use snug_numerics::implicit::LinearSolver;
+#[cfg(feature = "serde")]
 use snug_numerics::solve::CgSettings;
 
-/// Serde mirror of [`CgSettings`].
-#[derive(Serialize, Deserialize)]
+/// Serde mirror of `CgSettings`.
+#[cfg(feature = "serde")]
+#[derive(serde::Serialize, serde::Deserialize)]
 #[serde(remote = "CgSettings", deny_unknown_fields)]
 struct CgSettingsDef {
     tolerance: f64,
@@ -18,7 +19,8 @@ struct CgSettingsDef {
 
 /// Serde mirror of [`LinearSolver`]: RON `Cg((tolerance: 1e-4, max_iterations: 200))` or
 /// `Cholesky`.
-#[derive(Serialize, Deserialize)]
+#[cfg(feature = "serde")]
+#[derive(serde::Serialize, serde::Deserialize)]
 #[serde(remote = "LinearSolver")]
 enum LinearSolverDef {
     Cg(#[serde(with = "CgSettingsDef")] CgSettings),
@@ -27,8 +29,9 @@ enum LinearSolverDef {
 
 /// Stiffness-proportional damping time constants, s: each force's damping coefficient is its
 /// stiffness times the constant (`k_d = τ·k`), applied as Baraff–Witkin condition damping.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct Damping {
     /// Stretch (warp and weft). Default `1e-3`.
     pub stretch: f64,
@@ -64,8 +67,9 @@ impl Damping {
 /// A fit-in phase: the rest shape starts at `initial_scale` times its true size and shrinks
 /// (or grows) linearly to it over `duration` seconds, so a garment smaller than the body can be
 /// put on from a larger, collision-free start.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct FitIn {
     /// Rest scale at `t = 0` relative to the true size (e.g. `1.3`). The initial positions are
     /// scaled by it too (about the placement centre).
@@ -75,8 +79,9 @@ pub struct FitIn {
 }
 
 /// Parameters of a cloth simulation. All fields have defaults; unknown fields are rejected.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct ClothParams {
     /// Gravity, m/s². Default `(0, −9.81, 0)`.
     pub gravity: DVec3,
@@ -90,7 +95,7 @@ pub struct ClothParams {
     /// without converging on stiff fabrics (relative residual 2e-3–3e-2 on cotton at
     /// dt = 1/60, docs/benchmarks.md), and unconverged warm starts let a shrinking garment
     /// tunnel through the body.
-    #[serde(with = "LinearSolverDef")]
+    #[cfg_attr(feature = "serde", serde(with = "LinearSolverDef"))]
     pub solver: LinearSolver,
     /// Size factor scaling the rest shape (pattern) and the initial geometry: one pattern
     /// graded to several sizes. Default `1`.
@@ -173,7 +178,8 @@ impl ClothParams {
 }
 
 /// How constrained vertices move: their position is `initial + offset(t)`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Motion {
     /// Held where they start (a pin).
     Fixed,
@@ -263,7 +269,8 @@ impl Motion {
 }
 
 /// A set of vertices driven along a prescribed path (handle), or held (pins).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Attachment {
     /// The driven vertices.
     pub vertices: Vec<u32>,

@@ -137,6 +137,7 @@ fn stable_at_30hz_with_stiff_stretch() {
     assert!(c.max_strain() < 0.01, "strain {}", c.max_strain());
 }
 
+#[cfg(feature = "parallel")]
 #[test]
 fn bit_identical_with_one_or_two_threads() {
     let run = |threads: usize| {
@@ -282,6 +283,7 @@ fn bad_input_is_an_error_not_a_panic() {
     assert!(e.to_string().contains("fabric.shear"), "{e}");
 }
 
+#[cfg(feature = "serde")]
 #[test]
 fn params_and_fabric_deserialise() {
     let p: ClothParams = ron::from_str(

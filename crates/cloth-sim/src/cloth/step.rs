@@ -4,10 +4,12 @@
 use super::Cloth;
 use crate::error::{ClothError, bad};
 use crate::forces;
+#[cfg(feature = "parallel")]
+use crate::par::ParallelIterator;
+use crate::par::{IndexedParallelIterator, in_pool, min_len, par_iter, par_iter_mut};
 use crate::params::ClothStepStats;
 use crate::solver::ClothCholesky;
 use glam::{DMat3, DVec3};
-use rayon::prelude::*;
 use snug_numerics::gather::gather3;
 use snug_numerics::implicit::LinearSolver;
 use snug_numerics::solve::SolveError;
@@ -43,8 +45,8 @@ impl Cloth {
     /// Advances by one implicit-Euler step of `dt` seconds (Baraff–Witkin 1998).
     ///
     /// Does not allocate after the first step. On error the state is left unchanged. The step
-    /// runs on one of rayon's worker threads (one entry into the pool per step), so that its
-    /// parallel kernels and solve fork and join inside the pool.
+    /// runs on one of rayon's worker threads (one entry into the pool per step; with the
+    /// `parallel` feature), so that its parallel kernels and solve fork and join inside the pool.
     pub fn step(&mut self, dt: f64) -> Result<ClothStepStats, ClothError> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(bad(
@@ -52,7 +54,7 @@ impl Cloth {
                 format!("time step must be positive and finite, got {dt}"),
             ));
         }
-        rayon::scope(|_| self.step_in_pool(dt))
+        in_pool(|| self.step_in_pool(dt))
     }
 
     /// [`Cloth::step`] on a worker thread.
@@ -79,20 +81,12 @@ impl Cloth {
                 let vs = gather3(v, t);
                 (*rhs, *blocks) = forces::membrane_step(rest, &mem, s, &xs, &vs, h);
             };
-            if self.triangles.len() >= 2 * TRI_CHUNK {
-                self.tri_rhs
-                    .par_iter_mut()
-                    .zip(self.tri_blocks.par_iter_mut())
-                    .zip(self.rest.par_iter().zip(self.triangles.par_iter()))
-                    .with_min_len(TRI_CHUNK)
-                    .for_each(kernel);
-            } else {
-                self.tri_rhs
-                    .iter_mut()
-                    .zip(self.tri_blocks.iter_mut())
-                    .zip(self.rest.iter().zip(self.triangles.iter()))
-                    .for_each(kernel);
-            }
+            let chunk = min_len(self.triangles.len(), TRI_CHUNK);
+            par_iter_mut!(self.tri_rhs)
+                .zip(par_iter_mut!(self.tri_blocks))
+                .zip(par_iter!(self.rest).zip(par_iter!(self.triangles)))
+                .with_min_len(chunk)
+                .for_each(kernel);
         }
         // 2. Deterministic gather into the system (each output summed by one task in a fixed
         //    order), plus the linear forces (bending, seams, drag) and gravity.
@@ -125,15 +119,11 @@ impl Cloth {
                 *b = acc;
             };
             let blocks = &mut self.system.matrix.blocks;
-            if blocks.len() >= 2 * GATHER_CHUNK {
-                blocks
-                    .par_iter_mut()
-                    .enumerate()
-                    .with_min_len(GATHER_CHUNK)
-                    .for_each(gather);
-            } else {
-                blocks.iter_mut().enumerate().for_each(gather);
-            }
+            let chunk = min_len(blocks.len(), GATHER_CHUNK);
+            par_iter_mut!(*blocks)
+                .enumerate()
+                .with_min_len(chunk)
+                .for_each(gather);
         }
         {
             let tr = self.tri_rhs.as_flattened();
@@ -160,14 +150,11 @@ impl Cloth {
                 *r = acc + h * f;
             };
             let rhs = &mut self.system.rhs;
-            if rhs.len() >= 2 * GATHER_CHUNK {
-                rhs.par_iter_mut()
-                    .enumerate()
-                    .with_min_len(GATHER_CHUNK)
-                    .for_each(row);
-            } else {
-                rhs.iter_mut().enumerate().for_each(row);
-            }
+            let chunk = min_len(rhs.len(), GATHER_CHUNK);
+            par_iter_mut!(*rhs)
+                .enumerate()
+                .with_min_len(chunk)
+                .for_each(row);
         }
         // 3. Constrained rows: Δv = (p(t+h) − x)/h − v. Free rows keep the last Δv (warm start).
         for i in 0..self.x.len() {

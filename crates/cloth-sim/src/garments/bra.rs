@@ -7,8 +7,9 @@ use glam::DVec2;
 use std::f64::consts::{PI, TAU};
 
 /// Sizes of a bra, m.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct BraSize {
     /// Underbust (band) rest circumference.
     pub underbust: f64,

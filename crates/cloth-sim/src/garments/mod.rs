@@ -33,8 +33,9 @@ use std::path::Path;
 
 /// Where a generated garment sits: a centre and an "up" axis (unit length after
 /// [`Placement::frame`]).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct Placement {
     /// The garment's reference point, m (band: its middle; tube and trousers: the waist ring
     /// centre; bra: the middle of the band). Default: origin.

@@ -9,8 +9,9 @@ use glam::DVec3;
 use std::f64::consts::TAU;
 
 /// Sizes of a pair of trousers, m.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct TrousersSize {
     /// Waist circumference (top edge).
     pub waist: f64,
@@ -26,12 +27,12 @@ pub struct TrousersSize {
     pub inseam: f64,
     /// Distance between the two legs' centres at the crotch (default: the legs' top rings
     /// side by side, `max(hip / 2π, thigh / π)`); set it to the body's, e.g. for legs apart.
-    #[serde(default)]
+    #[cfg_attr(feature = "serde", serde(default))]
     pub leg_spacing: Option<f64>,
     /// How far each leg leans out from the axis, degrees (default 0: legs parallel; an A-pose
     /// figure's legs lean out a few degrees). Only the 3D start shape leans; the pattern is
     /// the same.
-    #[serde(default)]
+    #[cfg_attr(feature = "serde", serde(default))]
     pub leg_splay_deg: f64,
 }
 

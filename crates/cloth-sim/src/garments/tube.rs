@@ -7,8 +7,9 @@ use glam::{DVec2, DVec3};
 use std::f64::consts::TAU;
 
 /// Sizes of a tube or skirt (a truncated cone), m.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct TubeSize {
     /// Circumference of the top (waist) edge.
     pub top_circumference: f64,
