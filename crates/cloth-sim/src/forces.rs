@@ -484,6 +484,7 @@ pub fn seam_spring(k: f64, kd: f64, x: &[DVec3; 2], v: &[DVec3; 2]) -> ElementEv
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{Rng, SeedableRng};
 
     fn rel_err(a: f64, b: f64, scale: f64) -> f64 {
         (a - b).abs() / scale.max(1e-300)
@@ -770,13 +771,8 @@ mod tests {
         ];
         let d = membrane(&rest, &mem(), 1.0, &xc, &zero, Jacobian::Definite);
         // Check random quadratic forms zᵀKz ≤ 0.
-        let mut seed = 12345u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(12345);
+        let mut rnd = || rng.random::<f64>() - 0.5;
         for _ in 0..200 {
             let z: [DVec3; 3] = std::array::from_fn(|_| DVec3::new(rnd(), rnd(), rnd()));
             let mut q = 0.0;

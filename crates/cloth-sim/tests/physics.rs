@@ -6,6 +6,7 @@ use cloth_sim::{
     Attachment, Cloth, ClothBuilder, ClothError, ClothParams, Damping, Fabric, LinearSolver, Motion,
 };
 use glam::DVec3;
+use rand::{Rng, SeedableRng};
 
 fn square(size: f64, res: f64) -> cloth_sim::Garment {
     garments::rectangle(size, size, res, Placement::default()).expect("rectangle")
@@ -49,13 +50,8 @@ fn free_cloth_conserves_momentum() {
     };
     let mut c = Cloth::from_garment(square(0.2, 0.04), cotton(), params).expect("build");
     // Deform and give random velocities.
-    let mut seed = 7u64;
-    let mut rnd = || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-    };
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+    let mut rnd = || rng.random::<f64>() - 0.5;
     for i in 0..c.x.len() {
         c.x[i] += 0.004 * DVec3::new(rnd(), rnd(), rnd());
         c.v[i] = 0.5 * DVec3::new(rnd(), rnd(), rnd());
