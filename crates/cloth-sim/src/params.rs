@@ -93,7 +93,7 @@ pub struct ClothParams {
     /// to a relative residual of 1e-10, f64 fallback). Block-Jacobi CG
     /// (`Cg(..)`, warm-started) is faster on very large garments but hits its iteration cap
     /// without converging on stiff fabrics (relative residual 2e-3–3e-2 on cotton at
-    /// dt = 1/60, docs/benchmarks.md), and unconverged warm starts let a shrinking garment
+    /// dt = 1/60, docs/performance.md), and unconverged warm starts let a shrinking garment
     /// tunnel through the body.
     #[cfg_attr(feature = "serde", serde(with = "LinearSolverDef"))]
     pub solver: LinearSolver,

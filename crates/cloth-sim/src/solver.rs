@@ -8,7 +8,7 @@
 //!   preconditioned with that factor of the *same* matrix, to a relative residual of
 //!   [`MIXED_TOLERANCE`] (`1e-10`; 3–5 iterations on the skirts of the bench). If the `f32`
 //!   factorisation fails (not positive definite in single precision) or CG has not converged
-//!   within [`MIXED_MAX_ITERATIONS`], the step factors in `f64` and solves directly, as before.
+//!   within [`MIXED_MAX_ITERATIONS`], the step factors in `f64` and solves directly.
 //! - **Ordering.** Both a minimum-degree ordering (faer's AMD) of the 3×3-block graph and a
 //!   geometric nested dissection of it are analysed; the one whose factorisation needs fewer
 //!   floating-point operations (counted from the supernodal structure) is kept. The choice

@@ -138,7 +138,7 @@ mod tests {
     use crate::garments::{TubeSize, band, rectangle, tube};
 
     /// A resolution that would give millions of vertices is refused before the mesh is
-    /// allocated, naming the resolution (a skirt at 0.11 mm used to abort on allocation).
+    /// allocated, naming the resolution (a skirt at 0.11 mm).
     #[test]
     fn oversized_garments_are_refused() {
         let pl = Placement::default();
