@@ -150,18 +150,29 @@ fn outer(a: DVec3, b: DVec3) -> DMat3 {
     DMat3::from_cols(a * b.x, a * b.y, a * b.z)
 }
 
-/// Adds one scalar condition `C` with gradient `g` (and optional Hessian term) to `out`.
+/// One scalar condition of a triangle: its stiffness, damping, value and gradient.
+#[derive(Clone, Copy)]
+struct Condition {
+    /// Stiffness `k` (× area), N/m.
+    k: f64,
+    /// Damping `kd` (× area), N·s/m.
+    kd: f64,
+    /// The value `C`.
+    c: f64,
+    /// Its gradient `∂C/∂xᵢ`.
+    g: [DVec3; 3],
+}
+
+/// Adds one scalar condition (and, if given, its Hessian term `curvature(i, j)`) at velocities
+/// `v` to `out`.
 #[inline]
 fn add_condition(
     out: &mut ElementEval<3>,
-    k: f64,
-    kd: f64,
-    c: f64,
-    g: &[DVec3; 3],
+    cond: Condition,
     v: &[DVec3; 3],
-    curvature: impl Fn(usize, usize) -> DMat3,
-    with_curvature: bool,
+    curvature: Option<impl Fn(usize, usize) -> DMat3>,
 ) {
+    let Condition { k, kd, c, g } = cond;
     out.energy += 0.5 * k * c * c;
     let cdot = g[0].dot(v[0]) + g[1].dot(v[1]) + g[2].dot(v[2]);
     let s = k * c + kd * cdot;
@@ -170,7 +181,7 @@ fn add_condition(
         for j in 0..3 {
             let gg = outer(g[i], g[j]);
             let mut kij = -k * gg;
-            if with_curvature {
+            if let Some(curvature) = &curvature {
                 kij -= k * c * curvature(i, j);
             }
             out.dfdx[i][j] += kij;
@@ -242,28 +253,33 @@ pub fn membrane(
             Jacobian::Exact => true,
             Jacobian::Definite => c > 0.0,
         };
+        let cond = Condition {
+            k: k * area,
+            kd: kd * area,
+            c,
+            g,
+        };
         add_condition(
             &mut out,
-            k * area,
-            kd * area,
-            c,
-            &g,
+            cond,
             v,
-            |i, j| p * (co[i] * co[j]),
-            keep,
+            keep.then_some(|i, j| p * (co[i] * co[j])),
         );
     }
     let c = wu.dot(wv);
     let g = shear_gradient(&al, &be, wu, wv);
+    let cond = Condition {
+        k: m.k_shear * area,
+        kd: m.d_shear * area,
+        c,
+        g,
+    };
     add_condition(
         &mut out,
-        m.k_shear * area,
-        m.d_shear * area,
-        c,
-        &g,
+        cond,
         v,
-        |i, j| DMat3::from_diagonal(DVec3::splat(al[i] * be[j] + be[i] * al[j])),
-        jac == Jacobian::Exact,
+        (jac == Jacobian::Exact)
+            .then_some(|i, j| DMat3::from_diagonal(DVec3::splat(al[i] * be[j] + be[i] * al[j]))),
     );
     out
 }
@@ -468,6 +484,7 @@ pub fn seam_spring(k: f64, kd: f64, x: &[DVec3; 2], v: &[DVec3; 2]) -> ElementEv
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{Rng, SeedableRng};
 
     fn rel_err(a: f64, b: f64, scale: f64) -> f64 {
         (a - b).abs() / scale.max(1e-300)
@@ -754,13 +771,8 @@ mod tests {
         ];
         let d = membrane(&rest, &mem(), 1.0, &xc, &zero, Jacobian::Definite);
         // Check random quadratic forms zᵀKz ≤ 0.
-        let mut seed = 12345u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(12345);
+        let mut rnd = || rng.random::<f64>() - 0.5;
         for _ in 0..200 {
             let z: [DVec3; 3] = std::array::from_fn(|_| DVec3::new(rnd(), rnd(), rnd()));
             let mut q = 0.0;

@@ -6,6 +6,7 @@ use cloth_sim::{
     Attachment, Cloth, ClothBuilder, ClothError, ClothParams, Damping, Fabric, LinearSolver, Motion,
 };
 use glam::DVec3;
+use rand::{Rng, SeedableRng};
 
 fn square(size: f64, res: f64) -> cloth_sim::Garment {
     garments::rectangle(size, size, res, Placement::default()).expect("rectangle")
@@ -49,13 +50,8 @@ fn free_cloth_conserves_momentum() {
     };
     let mut c = Cloth::from_garment(square(0.2, 0.04), cotton(), params).expect("build");
     // Deform and give random velocities.
-    let mut seed = 7u64;
-    let mut rnd = || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-    };
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+    let mut rnd = || rng.random::<f64>() - 0.5;
     for i in 0..c.x.len() {
         c.x[i] += 0.004 * DVec3::new(rnd(), rnd(), rnd());
         c.v[i] = 0.5 * DVec3::new(rnd(), rnd(), rnd());
@@ -137,6 +133,7 @@ fn stable_at_30hz_with_stiff_stretch() {
     assert!(c.max_strain() < 0.01, "strain {}", c.max_strain());
 }
 
+#[cfg(feature = "parallel")]
 #[test]
 fn bit_identical_with_one_or_two_threads() {
     let run = |threads: usize| {
@@ -282,6 +279,7 @@ fn bad_input_is_an_error_not_a_panic() {
     assert!(e.to_string().contains("fabric.shear"), "{e}");
 }
 
+#[cfg(feature = "serde")]
 #[test]
 fn params_and_fabric_deserialise() {
     let p: ClothParams = ron::from_str(
@@ -373,7 +371,7 @@ fn report_cg_iterations() {
 
 /// Contact holds (what the coupling passes for vertices resting on a body): a cloth held along
 /// +Y at every vertex with zero end velocity does not fall, keeps its in-plane freedom, and
-/// the holds' forces carry exactly its weight; sticking holds fix all three directions.
+/// the holds' forces carry exactly its weight.
 #[test]
 fn contact_holds_carry_the_weight_and_keep_the_tangent_plane_free() {
     use cloth_sim::ContactHold;
@@ -392,15 +390,12 @@ fn contact_holds_carry_the_weight_and_keep_the_tangent_plane_free() {
     for v in &mut c.v {
         *v = DVec3::new(0.1, 0.0, 0.0);
     }
-    let hold = |stick: bool| {
-        (0..n).map(move |i| ContactHold {
-            vertex: i,
-            normal: DVec3::Y,
-            velocity: DVec3::ZERO,
-            stick,
-        })
-    };
-    c.set_contact_constraints(hold(false));
+    let hold = (0..n).map(|i| ContactHold {
+        vertex: i,
+        normal: DVec3::Y,
+        velocity: DVec3::ZERO,
+    });
+    c.set_contact_constraints(hold);
     c.step(1.0 / 60.0).expect("step");
     assert!(c.v.iter().all(|v| v.y.abs() < 1e-12), "held vertices fell");
     assert!(
@@ -414,10 +409,6 @@ fn contact_holds_carry_the_weight_and_keep_the_tangent_plane_free() {
         (carried.y - weight).abs() < 1e-9 * weight && carried.x.abs() < 1e-9 * weight,
         "holds carry {carried:?}, weight {weight}"
     );
-    // Sticking holds: the body's velocity in full.
-    c.set_contact_constraints(hold(true));
-    c.step(1.0 / 60.0).expect("step");
-    assert!(c.v.iter().all(|v| v.length() < 1e-12));
     // Holds last one step only.
     c.step(1.0 / 60.0).expect("step");
     assert!(c.contact_forces().is_empty());
