@@ -15,6 +15,9 @@ use std::path::Path;
 /// The largest keyframe file read, bytes.
 const MAX_KEYFRAME_BYTES: u64 = 16 << 20;
 
+/// The largest share of tets a pose's skinned rest shape may invert.
+pub const MAX_INVERTED_SHARE: f64 = 0.05;
+
 /// Poses sampled per second of motion when a motion is checked for inverted tets.
 const CHECK_SAMPLES_PER_SECOND: f64 = 30.0;
 
@@ -28,6 +31,7 @@ pub struct FigureMotion {
     /// The tissue mesh's bind positions (all three layers).
     rest: Vec<DVec3>,
     transforms: Vec<RigidTransform>,
+    worst_inverted: usize,
 }
 
 /// Reads a keyframe motion file.
@@ -59,8 +63,8 @@ fn read_keyframes(path: &Path) -> Result<Keyframes> {
 }
 
 impl FigureMotion {
-    /// Binds a scene's motion to the figure's rig and checks that no sampled pose inverts a
-    /// tet of the skinned rest mesh.
+    /// Binds a scene's motion to the figure's rig and checks that the skinning can follow it
+    /// (see [`FigureMotion::worst_inverted_rest_tets`]).
     pub fn new(spec: &MotionSpec, rig: Rig, mesh: &TissueMesh) -> Result<Self> {
         let motion = match &spec.source {
             MotionSource::File(p) => read_keyframes(p)?
@@ -80,6 +84,7 @@ impl FigureMotion {
             method: spec.skinning,
             start: spec.start,
             rest: mesh.positions.clone(),
+            worst_inverted: 0,
         };
         fm.check_poses(mesh)?;
         Ok(fm)
@@ -115,32 +120,55 @@ impl FigureMotion {
         self.start + self.motion.ramp().max(0.0) + self.motion.duration()
     }
 
-    /// Samples the motion and refuses it if any pose inverts a tet of the skinned rest mesh
-    /// (the skinning cannot follow that pose: a joint bent past what the weights allow).
+    /// Samples the motion and refuses it where the skinning cannot follow it: a pose that
+    /// inverts a tet whose four vertices all follow the skeleton (the simulation cannot undo
+    /// it), or more than [`MAX_INVERTED_SHARE`] of all tets (a joint bent far past what the
+    /// weights allow). Tets with free vertices that the skinned rest shape inverts (the crease
+    /// of a strongly bent elbow) are left to the simulation, whose volume constraint keeps
+    /// them positive.
     fn check_poses(&mut self, mesh: &TissueMesh) -> Result<()> {
         let span = self.motion.ramp() + self.motion.duration();
         let n = ((span * CHECK_SAMPLES_PER_SECOND).ceil() as usize).clamp(2, 2000);
+        self.worst_inverted = 0;
         for s in 0..=n {
             let t = self.start + span * s as f64 / n as f64;
             let x = self.positions_at(t);
+            let mut inverted = 0;
             for (k, tet) in mesh.tets.iter().enumerate() {
                 let [a, b, c, d] = tet.map(|i| x[i as usize]);
                 let v = (b - a).dot((c - a).cross(d - a)) / 6.0;
-                if v.is_nan() || v <= 0.0 {
+                if !(v.is_nan() || v <= 0.0) {
+                    continue;
+                }
+                inverted += 1;
+                let kinematic = tet.iter().all(|&i| mesh.fixed[i as usize]);
+                if kinematic || inverted as f64 > MAX_INVERTED_SHARE * mesh.tets.len() as f64 {
                     let surf = mesh.tet_triangle[k];
                     let tri = mesh.surface_triangles[surf as usize];
                     let bone = self.rig.weights.dominant(tri[0] as usize);
                     bail!(
-                        "the motion inverts the skinned tissue at t = {t:.2} s: tet {k} (under \
-                         skin triangle {surf}, near bone `{}`, at {:.3?} m) has volume {v:.2e} m³; \
+                        "the motion inverts the skinned tissue at t = {t:.2} s: {} (tet {k} under \
+                         skin triangle {surf}, near bone `{}`, at {:.3?} m, volume {v:.2e} m³); \
                          bend that joint less or check the rig's weights there",
+                        if kinematic {
+                            "a tet that follows the skeleton entirely".to_string()
+                        } else {
+                            format!("more than {:.0} % of the tets", 100.0 * MAX_INVERTED_SHARE)
+                        },
                         self.rig.skeleton.names()[bone],
                         a.to_array()
                     );
                 }
             }
+            self.worst_inverted = self.worst_inverted.max(inverted);
         }
         Ok(())
+    }
+
+    /// The most tets that one sampled pose's skinned rest shape inverts (left to the
+    /// simulation; see [`FigureMotion::new`]).
+    pub fn worst_inverted_rest_tets(&self) -> usize {
+        self.worst_inverted
     }
 }
 
