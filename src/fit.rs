@@ -45,7 +45,7 @@ pub fn measure_girth(
 ) -> Result<Girth> {
     let (axis, _, _) = placement.frame().context("in `garment.placement`")?;
     let around = |origin: DVec3| {
-        snug_numerics::section::plane_section(skin, triangles, origin, axis)
+        crate::section::plane_section(skin, triangles, origin, axis)
             .into_iter()
             .filter(|c| c.winding_about(origin, axis) != 0)
             .min_by(|a, b| {

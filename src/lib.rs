@@ -46,6 +46,7 @@ pub mod motion;
 pub mod outputs;
 pub mod report;
 pub mod scene;
+pub mod section;
 pub mod shell;
 pub mod simulate;
 pub mod skin_garment;

@@ -37,7 +37,6 @@
 //! ```
 
 pub mod mesh;
-pub mod section;
 
 pub use glam::{DMat3, DVec3};
 pub mod gather;
