@@ -10,7 +10,7 @@ use glam::DVec3;
 use parry3d_f64::math::Vector as PVec;
 use parry3d_f64::query::{PointQuery, PointQueryWithLocation};
 use parry3d_f64::shape::TriMesh as ParryTriMesh;
-use rayon::prelude::*;
+use snug_numerics::par::prelude::*;
 use std::hint::black_box;
 
 #[path = "common/dph_scene.rs"]

@@ -88,6 +88,6 @@ fn main() {
         triangles.len(),
         dph.node_count(),
         known.len(),
-        rayon::current_num_threads()
+        snug_numerics::par::current_num_threads()
     );
 }

@@ -518,7 +518,7 @@ impl CoupledStepper {
 /// of its halves itself. Results do not depend on which thread runs what (both engines are
 /// thread-count independent).
 fn in_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
-    rayon::scope(|_| f())
+    snug_numerics::par::in_pool(f)
 }
 
 fn skin_worker(

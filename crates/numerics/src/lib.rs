@@ -37,6 +37,7 @@
 //! ```
 
 pub mod mesh;
+pub mod par;
 pub mod section;
 
 pub use glam::{DMat3, DVec3};

@@ -5,8 +5,8 @@
 //! slot of each `(i, j)` block once at set-up ([`BlockPattern::slot`]) and afterwards add into
 //! [`BlockMatrix::blocks`] by slot, with no search in the hot loop.
 
+use crate::par::prelude::*;
 use glam::{DMat3, DVec3};
-use rayon::prelude::*;
 use std::sync::Arc;
 
 /// Rows below this many blocks are multiplied serially (rayon overhead dominates).

@@ -14,10 +14,10 @@
 //! Deterministic: the products are row-parallel with a fixed order within each row, and the
 //! dot products run serially.
 
+use crate::par::prelude::*;
 use crate::sparse::{BlockMatrix, BlockPattern};
 use glam::DMat3;
 use glam::DVec3;
-use rayon::prelude::*;
 
 /// The last two solutions and scratch space (see the module docs).
 #[derive(Debug, Default, Clone)]

@@ -20,8 +20,8 @@
 
 use crate::forces::outer;
 use glam::{DMat3, DVec3};
-use rayon::prelude::*;
 use snug_numerics::implicit::ImplicitSystem;
+use snug_numerics::par::prelude::*;
 use snug_numerics::sparse::BlockPattern;
 
 /// Systems with fewer slots are assembled serially.

@@ -530,7 +530,7 @@ impl SkinBody {
                 expected: "a positive time step in s",
             });
         }
-        rayon::scope(|_| self.step_in_pool(h))
+        snug_numerics::par::in_pool(|| self.step_in_pool(h))
     }
 
     /// [`SkinBody::step`] on a worker thread.
@@ -707,6 +707,7 @@ mod tests {
     }
 
     /// A few squeezed steps of a small arm on a pool of `threads` rayon threads.
+    #[cfg(feature = "parallel")]
     fn run(threads: usize) -> (Vec<DVec3>, Vec<DVec3>) {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -1026,6 +1027,7 @@ mod tests {
         }
     }
 
+    #[cfg(feature = "parallel")]
     #[test]
     fn step_is_bit_identical_with_one_or_two_threads() {
         let (x1, v1) = run(1);

@@ -19,8 +19,8 @@
 
 use crate::forces::{tet_volume, tet_volume_gradient};
 use glam::DVec3;
-use rayon::prelude::*;
 use snug_numerics::gather::gather4;
+use snug_numerics::par::prelude::*;
 
 /// Below this many tets the entry volumes are computed serially.
 pub(crate) const PAR_MIN: usize = 4096;

@@ -15,7 +15,6 @@
 use crate::error::SkinError;
 use crate::forces::tet_volume;
 use glam::DVec3;
-use serde::{Deserialize, Serialize};
 use snug_numerics::gather::{gather3, gather4};
 use snug_numerics::mesh::{TriMesh, read_obj, vertex_normals};
 use std::path::{Path, PathBuf};
@@ -87,8 +86,9 @@ impl MorphTargets {
 }
 
 /// Proportions `f2`, `f3` in (0, 1] of targets 2 and 3 (paper Fig. 1b).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct LayerProportions {
     /// Layer 2 = target 1 + f2·(target 2 − target 1) (default `1`).
     pub f2: f64,
@@ -103,8 +103,9 @@ impl Default for LayerProportions {
 }
 
 /// How non-nested targets are repaired.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct RepairSettings {
     /// Minimum thickness in m of the outer tet layer (target 2 → skin), default `0.002`.
     pub min_outer_thickness: f64,
@@ -125,7 +126,8 @@ impl Default for RepairSettings {
 }
 
 /// What the repair changed.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct RepairReport {
     /// Vertices whose target-2 offset had a tangential part > 1 mm that was removed.
     pub tangential_removed: usize,
@@ -160,7 +162,8 @@ impl RepairReport {
 }
 
 /// Which surface triangles are simulated.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Clone, Debug, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Region {
     /// Every triangle.
     #[default]
@@ -560,8 +563,9 @@ pub fn orient_positive(positions: &[DVec3], tets: &mut [[u32; 4]]) {
 }
 
 /// Parameters of a procedural tube-shaped body part (limb, torso, hips), axis along +Y.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct TubeParams {
     /// Centre of the bottom ring in m.
     pub base: [f64; 3],
@@ -587,8 +591,9 @@ pub struct TubeParams {
 
 /// A smooth bulge of the skin of a [`TubeParams`] body: `height·exp(−d²/(2·radius²))` with `d`
 /// the distance on the skin from the bump's centre.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
 pub struct Bump {
     /// Angle around the axis in radians (0 = +X, π/2 = +Z, the front).
     pub around: f64,

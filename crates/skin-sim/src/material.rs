@@ -1,12 +1,12 @@
 //! Tissue material parameters (plain data, serde, documented defaults).
 
 use crate::error::SkinError;
-use serde::{Deserialize, Serialize};
 
 /// Per-tet-layer elastic parameters. Layer 0 lies between the skeleton and the muscle/subcutis
 /// surface, layer 1 between that surface and the skin.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct LayerMaterial {
     /// Young's modulus of the edge springs in kPa (default `10`; [`TissueMaterial`]'s default
     /// layers set muscle `20` and fat/dermis `5`).
@@ -31,8 +31,9 @@ impl Default for LayerMaterial {
 
 /// Compressibility range of the geometric constraint: each tet's volume stays in
 /// `[(1 − c)·V₀, (1 + e)·V₀]`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct VolumeRange {
     /// Allowed compression `c` in `[0, 1)` (default `0.03`).
     pub compression: f64,
@@ -50,8 +51,9 @@ impl Default for VolumeRange {
 }
 
 /// All material and solver parameters of a tissue body.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
 pub struct TissueMaterial {
     /// Inner tet layer (skeleton → muscle/subcutis boundary). Default: E = 20 kPa.
     pub inner: LayerMaterial,

@@ -30,8 +30,8 @@ use crate::constraint::{
 };
 use crate::forces::tet_volume;
 use glam::DVec3;
-use rayon::prelude::*;
 use snug_numerics::gather::gather4;
+use snug_numerics::par::prelude::*;
 
 /// Below this many tets the two parts run one after the other on the calling thread (same
 /// result).
@@ -393,7 +393,7 @@ pub fn project_volumes_split(
             };
             let [s0, s1] = &mut halves_stats;
             let counts = if large {
-                rayon::join(|| p0.sweep(ph, s0), || p1.sweep(ph, s1))
+                snug_numerics::par::join(|| p0.sweep(ph, s0), || p1.sweep(ph, s1))
             } else {
                 (p0.sweep(ph, s0), p1.sweep(ph, s1))
             };
@@ -465,10 +465,11 @@ pub fn project_volumes_split(
     };
     let (remaining, inverted) = if large {
         let chunks = nt.div_ceil(PAR_MIN / 4);
-        (0..chunks)
+        let counts: Vec<(usize, usize)> = (0..chunks)
             .into_par_iter()
             .map(|k| count(k * nt / chunks..(k + 1) * nt / chunks))
-            .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+            .collect();
+        counts.iter().fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
     } else {
         count(0..nt)
     };
@@ -624,6 +625,24 @@ mod tests {
         assert!(sa.stalled && sa.sweeps < 16 && sa.remaining > 0, "{sa:?}");
     }
 
+    /// Runs `f` on a pool of `threads` rayon threads (without the `parallel` feature, on this
+    /// thread).
+    fn on_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> R {
+        #[cfg(feature = "parallel")]
+        {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            pool.install(f)
+        }
+        #[cfg(not(feature = "parallel"))]
+        {
+            let _ = threads;
+            f()
+        }
+    }
+
     /// Runs the serial sweep over the tets in `part`'s order (then the frozen ones) and the
     /// split with one and with two threads into `[0.97, 1 + e]·V₀`, asserts that they agree
     /// bit for bit (statistics, positions, displacements), and returns the statistics.
@@ -653,12 +672,8 @@ mod tests {
             Some(&mut da),
         );
         for threads in [1, 2] {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .expect("pool");
             let (mut xb, mut db) = (x0.to_vec(), vec![DVec3::ZERO; x0.len()]);
-            let sb = pool.install(|| {
+            let sb = on_threads(threads, || {
                 project_volumes_split(
                     &mut SplitWorkspace::default(),
                     part,

@@ -3,7 +3,7 @@
 
 use coupling::dph::{Dph, PrismBand, SurfaceHit, closest_point_on_triangle};
 use glam::DVec3;
-use rayon::prelude::*;
+use snug_numerics::par::prelude::*;
 
 pub const RADIUS: f64 = 0.04;
 pub const LENGTH: f64 = 0.30;

@@ -2,8 +2,8 @@
 
 use super::{Aabb, Dph, DphError, Edge, FLIP, LEAF, Leaf, NONE, Node, Packet, PrismBand, WIDTH};
 use glam::DVec3;
-use rayon::prelude::*;
 use snug_numerics::gather::gather3;
+use snug_numerics::par::prelude::*;
 
 /// Relative area threshold below which a triangle counts as degenerate:
 /// `|(b − a) × (c − a)| ≤ DEGENERATE_REL · (longest edge)²`.

@@ -2,8 +2,8 @@
 
 use super::{Dph, LEAF, NONE, Node, SurfaceHit};
 use glam::DVec3;
-use rayon::prelude::*;
 use snug_numerics::gather::gather3;
+use snug_numerics::par::prelude::*;
 
 /// Which feature of a triangle a closest point lies on. Edge `k` runs from vertex `k` to
 /// vertex `(k + 1) % 3`.

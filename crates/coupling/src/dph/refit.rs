@@ -10,8 +10,8 @@ use super::{
     PrismBand, WIDTH,
 };
 use glam::DVec3;
-use rayon::prelude::*;
 use snug_numerics::gather::gather3;
+use snug_numerics::par::prelude::*;
 
 impl Dph {
     /// Refits the hierarchy to new positions of the same surface (same vertex count and
@@ -314,7 +314,7 @@ impl Dph {
             let (n0, n1) = nodes.split_at_mut(cut);
             let (p0, p1) = packets.split_at_mut(first_packet);
             let leaves = &*leaves;
-            rayon::join(
+            snug_numerics::par::join(
                 || refit_leaf_slots(n0, p0, 0, leaves, leaf_boxes, origin),
                 || refit_leaf_slots(n1, p1, first_packet, leaves, leaf_boxes, origin),
             );

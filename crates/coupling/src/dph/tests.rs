@@ -2,7 +2,7 @@
 
 use super::*;
 use glam::DVec3;
-use rayon::prelude::*;
+use snug_numerics::par::prelude::*;
 use std::collections::{BTreeMap, HashMap};
 
 /// splitmix64: tiny seeded generator for reproducible samples.

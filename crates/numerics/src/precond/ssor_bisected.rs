@@ -512,7 +512,7 @@ fn both<A: Send, B: Send>(
     f1: impl FnOnce() -> B + Send,
 ) -> (A, B) {
     if large {
-        rayon::join(f0, f1)
+        crate::par::join(f0, f1)
     } else {
         (f0(), f1())
     }
@@ -528,7 +528,7 @@ pub(crate) fn solve(
     initial_product: Option<&mut Vec<DVec3>>,
 ) -> Result<SolveInfo, SolveError> {
     // One entry into the rayon pool for the whole solve, so the per-iteration joins are cheap.
-    rayon::scope(|_| solve_in_pool(sys, dv, omega, ws, initial_product))
+    crate::par::in_pool(|| solve_in_pool(sys, dv, omega, ws, initial_product))
 }
 
 fn solve_in_pool(

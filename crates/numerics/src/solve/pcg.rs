@@ -2,12 +2,12 @@
 //! kernels its passes share.
 
 use super::{CgSettings, CgSystem, Preconditioner, SolveError, SolveInfo};
+use crate::par::prelude::*;
 use crate::precond::FreeSlots;
 use crate::precond::jacobi::{jacobi_apply, jacobi_setup};
 use crate::precond::ssor::solve_pcg_ssor;
 use crate::sparse::BlockMatrix;
 use glam::{DMat3, DVec3};
-use rayon::prelude::*;
 
 /// Scratch vectors of [`solve_pcg`], reused across steps so a step does not allocate.
 #[derive(Clone, Debug, Default)]

@@ -12,6 +12,7 @@ fn spd(n: usize) -> BlockMatrix {
 
 /// A 3,000-row SPD strip (large enough for the bisected halves to run in parallel), its
 /// right-hand side and every 11th row constrained.
+#[cfg(feature = "parallel")]
 fn strip_system() -> (usize, BlockMatrix, Vec<DVec3>, Vec<bool>) {
     let n = 3000;
     let b = (0..n)
@@ -24,6 +25,7 @@ fn strip_system() -> (usize, BlockMatrix, Vec<DVec3>, Vec<bool>) {
 /// The bisected SSOR gives bit-identical results on one and two rayon threads (the
 /// system is large enough for its halves to run in parallel), and about as many iterations
 /// as plain SSOR.
+#[cfg(feature = "parallel")]
 #[test]
 fn bisected_ssor_is_thread_count_independent() {
     let (n, a, b, c) = strip_system();
@@ -65,6 +67,7 @@ fn bisected_ssor_is_thread_count_independent() {
 /// The bisected solve's hand-offs between its two threads, many times over on two
 /// threads: every run gives the one-thread run's bits and a small true residual (a
 /// hand-off read before it is written would show in either).
+#[cfg(feature = "parallel")]
 #[test]
 fn bisected_ssor_hand_offs_hold_over_many_runs() {
     let (n, a, b, c) = strip_system();
