@@ -563,6 +563,8 @@ fn deepest(hits: &[Option<SurfaceHit>]) -> f64 {
 mod tests {
     use super::*;
     use crate::dph::PrismBand;
+    use rand::{RngExt, SeedableRng};
+    use rand_pcg::Pcg64;
 
     /// Every (triangle, lattice point) of a jittered grid with both diagonal directions gets
     /// a unique point equal bit for bit to its own formula, and the points are shared exactly
@@ -570,13 +572,8 @@ mod tests {
     #[test]
     fn subdivision_points_are_shared_along_edges_bit_for_bit() {
         let n = 7;
-        let mut seed = 11u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rng = Pcg64::seed_from_u64(11);
+        let mut rnd = || rng.random_range(-0.5..0.5);
         let x: Vec<DVec3> = (0..n * n)
             .map(|q| {
                 let (i, j) = ((q % n) as f64, (q / n) as f64);

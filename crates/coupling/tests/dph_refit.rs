@@ -4,6 +4,8 @@
 
 use coupling::{Dph, PrismBand};
 use glam::DVec3;
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64;
 use skin_sim::layers::TubeParams;
 
 #[test]
@@ -23,13 +25,8 @@ fn refit_to_same_positions_changes_nothing() {
     let mut refit = Dph::build(&x, &tris, band).expect("build");
     refit.refit(&x).expect("refit");
     refit.validate().expect("valid after refit");
-    let mut seed = 7u64;
-    let mut rnd = || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (seed >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rng = Pcg64::seed_from_u64(7);
+    let mut rnd = || rng.random_range(0.0..1.0);
     for _ in 0..20_000 {
         let th = rnd() * std::f64::consts::TAU;
         let s = 0.9 + 0.4 * rnd();

@@ -320,16 +320,13 @@ impl BulgeWeights {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_pcg::Pcg64;
 
     /// A jittered `n × n` grid of triangles (two per cell), edge about 1 cm.
     fn grid(n: usize, seed: u64) -> (Vec<DVec3>, Vec<[u32; 3]>) {
-        let mut s = seed;
-        let mut rnd = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = Pcg64::seed_from_u64(seed);
+        let mut rnd = move || rng.random_range(0.0..1.0);
         let pos = (0..n * n)
             .map(|q| {
                 let (i, j) = ((q % n) as f64, (q / n) as f64);
@@ -361,13 +358,8 @@ mod tests {
         let (pos, tris) = grid(30, 7);
         let mut kept = BulgeWeights::new(&pos, &tris, 0.06);
         let mut fresh = BulgeWeights::new(&pos, &tris, 0.06);
-        let mut s = 99u64;
-        let mut rnd = move |m: usize| {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 33) as usize) % m
-        };
+        let mut rng = Pcg64::seed_from_u64(99);
+        let mut rnd = move |m: usize| rng.random_range(0..m);
         let add = |seeds: &mut Vec<u32>, v: u32| {
             if !seeds.contains(&v) {
                 seeds.push(v);

@@ -503,14 +503,10 @@ pub(crate) fn jittered_lattice(
     n: usize,
     seed: u64,
 ) -> (Vec<DVec3>, Vec<f64>, Vec<[u32; 4]>, Vec<f64>) {
+    use rand::{RngExt, SeedableRng};
     let id = |i: usize, j: usize, k: usize| (i + n * (j + n * k)) as u32;
-    let mut seed = seed;
-    let mut rnd = || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-    };
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    let mut rnd = || rng.random_range(-0.5..0.5_f64);
     let rest_x: Vec<DVec3> = (0..n * n * n)
         .map(|q| DVec3::new((q % n) as f64, ((q / n) % n) as f64, (q / (n * n)) as f64))
         .collect();
@@ -555,6 +551,8 @@ pub(crate) fn jittered_lattice(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_pcg::Pcg64;
 
     fn tet() -> [DVec3; 4] {
         [
@@ -570,13 +568,8 @@ mod tests {
     /// correction of a flat tet falls back.
     #[test]
     fn certified_newton_is_the_nearest_root() {
-        let mut seed = 7u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
+        let mut rng = Pcg64::seed_from_u64(7);
+        let mut rnd = || rng.random_range(-0.5..0.5_f64);
         let (mut taken, mut total) = (0, 0);
         for k in 0..4000 {
             let mut x = tet();

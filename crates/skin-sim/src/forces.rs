@@ -264,15 +264,17 @@ pub fn enclosed_volume_with_gradient(x: &[DVec3], faces: &[[u32; 3]], grad: &mut
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_pcg::Pcg64;
 
-    struct Rng(u64);
+    /// Seeded uniform numbers in `[−1, 1)` and vectors of them.
+    struct Rng(Pcg64);
     impl Rng {
+        fn new(seed: u64) -> Self {
+            Self(Pcg64::seed_from_u64(seed))
+        }
         fn f(&mut self) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+            self.0.random_range(-1.0..1.0)
         }
         fn v(&mut self) -> DVec3 {
             DVec3::new(self.f(), self.f(), self.f())
@@ -302,7 +304,7 @@ mod tests {
 
     #[test]
     fn edge_force_is_minus_energy_gradient_and_hessian_matches_fd() {
-        let mut r = Rng(7);
+        let mut r = Rng::new(7);
         for trial in 0..200 {
             let xi = r.v();
             // include near-degenerate (very short) edges
@@ -347,7 +349,7 @@ mod tests {
     fn fused_kernels_match_the_separate_ones_bit_for_bit() {
         let bits = |m: DMat3| m.to_cols_array().map(f64::to_bits);
         let vbits = |v: DVec3| v.to_array().map(f64::to_bits);
-        let mut r = Rng(21);
+        let mut r = Rng::new(21);
         for trial in 0..200 {
             let xi = r.v();
             let xj = if trial == 0 { xi } else { xi + r.v() * 0.3 };
@@ -374,7 +376,7 @@ mod tests {
 
     #[test]
     fn edge_spd_clamp_is_negative_semidefinite() {
-        let mut r = Rng(3);
+        let mut r = Rng::new(3);
         for _ in 0..100 {
             let (xi, xj) = (r.v(), r.v());
             let rest = (xi - xj).length() * (1.0 + r.f().abs());
@@ -397,7 +399,7 @@ mod tests {
 
     #[test]
     fn tet_volume_gradient_and_hessian_match_fd() {
-        let mut r = Rng(11);
+        let mut r = Rng::new(11);
         for trial in 0..200 {
             let flat = if trial % 5 == 0 { 1e-5 } else { 1.0 };
             let x = rand_tet(&mut r, flat);
@@ -439,7 +441,7 @@ mod tests {
 
     #[test]
     fn tet_forces_sum_to_zero_and_no_torque() {
-        let mut r = Rng(5);
+        let mut r = Rng::new(5);
         for _ in 0..50 {
             let x = rand_tet(&mut r, 1.0);
             let f = tet_volume_force(&x, &[DVec3::ZERO; 4], 0.1, 9.0, 0.0);

@@ -3,6 +3,8 @@
 use super::*;
 use crate::sparse::BlockPattern;
 use glam::{DMat3, DVec3};
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64;
 use std::sync::Arc;
 
 /// A random SPD block matrix on a chain pattern.
@@ -151,14 +153,10 @@ fn bisected_ssor_solves_a_disconnected_system() {
     assert!(residual(&a, &b, &x, &c) <= 1e-8 * bn);
 }
 
-/// A seeded generator of uniform numbers in `[−0.5, 0.5)` (64-bit LCG) for the tests.
-pub(crate) fn uniform(mut seed: u64) -> impl FnMut() -> f64 {
-    move || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-    }
+/// A seeded generator of uniform numbers in `[−0.5, 0.5)` (PCG) for the tests.
+pub(crate) fn uniform(seed: u64) -> impl FnMut() -> f64 {
+    let mut rng = Pcg64::seed_from_u64(seed);
+    move || rng.random_range(-0.5..0.5)
 }
 
 /// A random SPD block matrix coupling `i` to `i + 1` and `i + stride` (a strip of width
