@@ -484,7 +484,7 @@ pub fn seam_spring(k: f64, kd: f64, x: &[DVec3; 2], v: &[DVec3; 2]) -> ElementEv
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::{Rng, SeedableRng};
+    use rand::{RngExt, SeedableRng};
 
     fn rel_err(a: f64, b: f64, scale: f64) -> f64 {
         (a - b).abs() / scale.max(1e-300)

@@ -6,7 +6,7 @@ use cloth_sim::{
     Attachment, Cloth, ClothBuilder, ClothError, ClothParams, Damping, Fabric, LinearSolver, Motion,
 };
 use glam::DVec3;
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 
 fn square(size: f64, res: f64) -> cloth_sim::Garment {
     garments::rectangle(size, size, res, Placement::default()).expect("rectangle")

@@ -37,6 +37,7 @@
 //! ```
 
 pub mod mesh;
+pub mod par;
 
 pub use glam::{DMat3, DVec3};
 pub mod gather;

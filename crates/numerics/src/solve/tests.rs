@@ -3,6 +3,8 @@
 use super::*;
 use crate::sparse::BlockPattern;
 use glam::{DMat3, DVec3};
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64;
 use std::sync::Arc;
 
 /// A random SPD block matrix on a chain pattern.
@@ -12,6 +14,7 @@ fn spd(n: usize) -> BlockMatrix {
 
 /// A 3,000-row SPD strip (large enough for the bisected halves to run in parallel), its
 /// right-hand side and every 11th row constrained.
+#[cfg(feature = "parallel")]
 fn strip_system() -> (usize, BlockMatrix, Vec<DVec3>, Vec<bool>) {
     let n = 3000;
     let b = (0..n)
@@ -24,6 +27,7 @@ fn strip_system() -> (usize, BlockMatrix, Vec<DVec3>, Vec<bool>) {
 /// The bisected SSOR gives bit-identical results on one and two rayon threads (the
 /// system is large enough for its halves to run in parallel), and about as many iterations
 /// as plain SSOR.
+#[cfg(feature = "parallel")]
 #[test]
 fn bisected_ssor_is_thread_count_independent() {
     let (n, a, b, c) = strip_system();
@@ -65,6 +69,7 @@ fn bisected_ssor_is_thread_count_independent() {
 /// The bisected solve's hand-offs between its two threads, many times over on two
 /// threads: every run gives the one-thread run's bits and a small true residual (a
 /// hand-off read before it is written would show in either).
+#[cfg(feature = "parallel")]
 #[test]
 fn bisected_ssor_hand_offs_hold_over_many_runs() {
     let (n, a, b, c) = strip_system();
@@ -148,14 +153,10 @@ fn bisected_ssor_solves_a_disconnected_system() {
     assert!(residual(&a, &b, &x, &c) <= 1e-8 * bn);
 }
 
-/// A seeded generator of uniform numbers in `[−0.5, 0.5)` (64-bit LCG) for the tests.
-pub(crate) fn uniform(mut seed: u64) -> impl FnMut() -> f64 {
-    move || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-    }
+/// A seeded generator of uniform numbers in `[−0.5, 0.5)` (PCG) for the tests.
+pub(crate) fn uniform(seed: u64) -> impl FnMut() -> f64 {
+    let mut rng = Pcg64::seed_from_u64(seed);
+    move || rng.random_range(-0.5..0.5)
 }
 
 /// A random SPD block matrix coupling `i` to `i + 1` and `i + stride` (a strip of width
