@@ -11,6 +11,7 @@ mod skin_arm;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use skin_arm::{body, cases, squeeze};
+use skin_sim::SkinSolverParams;
 use snug_numerics::implicit::LinearSolver;
 use snug_numerics::solve::Preconditioner;
 use std::hint::black_box;
@@ -20,10 +21,14 @@ fn bench(c: &mut Criterion) {
         for tag in ["", "_ssor_serial", "_cholesky"] {
             let mut b = body(params.clone());
             match tag {
-                "_cholesky" => b.set_linear_solver(LinearSolver::Cholesky),
-                "_ssor_serial" => {
-                    b.set_preconditioner(Preconditioner::BlockSsor(skin_sim::SSOR_OMEGA));
-                }
+                "_cholesky" => b.set_solver(SkinSolverParams {
+                    linear: LinearSolver::Cholesky,
+                    ..SkinSolverParams::default()
+                }),
+                "_ssor_serial" => b.set_solver(SkinSolverParams {
+                    preconditioner: Preconditioner::BlockSsor(skin_sim::SSOR_OMEGA),
+                    ..SkinSolverParams::default()
+                }),
                 _ => {}
             }
             let ids = b.skin_vertex_ids();

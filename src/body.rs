@@ -59,10 +59,12 @@ pub fn build_figure(scene: &Scene) -> Result<(SkinBody, Option<FigureMotion>)> {
         .context("building the tissue layers")?;
     let mut body =
         SkinBody::new(mesh, scene.body.material.clone()).context("in `body.material`")?;
-    body.set_linear_solver(match scene.body.solver {
-        SolverSpec::Cg => LinearSolver::Cg(skin_sim::DEFAULT_CG),
-        SolverSpec::Cholesky => LinearSolver::Cholesky,
-    });
+    if scene.body.solver == SolverSpec::Cholesky {
+        body.set_solver(skin_sim::SkinSolverParams {
+            linear: LinearSolver::Cholesky,
+            ..skin_sim::SkinSolverParams::default()
+        });
+    }
     let motion = match (&scene.motion, rig) {
         (Some(spec), Some(rig)) => Some(FigureMotion::new(spec, rig, &body.mesh)?),
         _ => None,

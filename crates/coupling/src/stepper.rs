@@ -542,7 +542,7 @@ fn skin_worker(
             if rigid {
                 0.0
             } else {
-                body.inv_mass[i as usize]
+                body.inv_mass()[i as usize]
             }
         })
         .collect();

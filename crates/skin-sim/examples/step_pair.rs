@@ -67,7 +67,10 @@ fn main() {
     let (name, params, y) = cases()[which].clone();
     let mut bodies = [body(params.clone()), body(params)];
     for (b, p) in bodies.iter_mut().zip(pre) {
-        b.set_preconditioner(p);
+        b.set_solver(skin_sim::SkinSolverParams {
+            preconditioner: p,
+            ..Default::default()
+        });
     }
     let ids = bodies[0].skin_vertex_ids();
     // per body: solve, assembly, constraint, step wall (ms); CG iterations

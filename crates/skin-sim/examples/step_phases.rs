@@ -44,7 +44,7 @@ fn main() {
     println!(
         "{name}, {} tets, {:?}, {steps} steps, mean {:.1} CG iterations; ms per step, min / median:",
         b.mesh.tets.len(),
-        b.preconditioner(),
+        b.solver().preconditioner,
         its as f64 / steps as f64
     );
     let labels = [

@@ -142,8 +142,7 @@ impl Assembly {
         }
     }
 
-    /// The edge and tet elements (for reference assemblies in tests).
-    #[cfg(test)]
+    /// The edge and tet elements.
     pub(crate) fn elements(&self) -> (&[EdgeSpring], &[TetSpring]) {
         (&self.edges, &self.tets)
     }

@@ -57,10 +57,8 @@ pub struct SkinBody {
     pub x: Vec<DVec3>,
     /// Velocities, m/s.
     pub v: Vec<DVec3>,
-    /// Lumped masses, kg (zero for vertices in no active tet).
-    pub mass: Vec<f64>,
-    /// Inverse masses; 0 for fixed and kinematic vertices.
-    pub inv_mass: Vec<f64>,
+    mass: Vec<f64>,
+    inv_mass: Vec<f64>,
     /// External forces for the next step (N); cleared after each step.
     pub external_force: Vec<DVec3>,
     /// Position Jacobian `∂f_ext/∂x` of the external forces, one negative semi-definite 3×3
@@ -118,6 +116,27 @@ pub const DEFAULT_CG: CgSettings = CgSettings {
     max_iterations: 300,
     absolute_tolerance: 3e-6,
 };
+
+/// How a [`SkinBody`] solves its implicit system.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SkinSolverParams {
+    /// The linear solver (default PCG with [`DEFAULT_CG`], warm-started from the previous
+    /// steps' Δv; faster than Cholesky on the tissue systems: docs/performance.md).
+    pub linear: LinearSolver,
+    /// The PCG's preconditioner (default block SSOR on the two halves of a bisection, swept
+    /// on two threads, `ω` = [`SSOR_OMEGA`]: about a quarter of block Jacobi's iterations; the
+    /// serial `BlockSsor` takes fewer iterations but is slower on two cores).
+    pub preconditioner: Preconditioner,
+}
+
+impl Default for SkinSolverParams {
+    fn default() -> Self {
+        Self {
+            linear: LinearSolver::Cg(DEFAULT_CG),
+            preconditioner: Preconditioner::BlockSsorBisected(SSOR_OMEGA),
+        }
+    }
+}
 
 impl SkinBody {
     /// Builds the engine from a mesh and material (validated).
@@ -282,10 +301,10 @@ impl SkinBody {
             external_stiffness: vec![DMat3::ZERO; n],
             global_k: 1e3 * material.global_volume_modulus_kpa * rest_volume,
             material,
-            solver: LinearSolver::Cg(DEFAULT_CG),
+            solver: SkinSolverParams::default().linear,
             system: {
                 let mut s = ImplicitSystem::new(pattern);
-                s.set_preconditioner(Preconditioner::BlockSsorBisected(SSOR_OMEGA));
+                s.set_preconditioner(SkinSolverParams::default().preconditioner);
                 s
             },
             dofs,
@@ -311,24 +330,78 @@ impl SkinBody {
         })
     }
 
-    /// Chooses the linear solver (default: PCG with [`DEFAULT_CG`], warm-started from the
-    /// previous steps' Δv; faster than Cholesky here, see docs/performance.md).
-    pub fn set_linear_solver(&mut self, solver: LinearSolver) {
-        self.solver = solver;
+    /// Chooses how the implicit system is solved (see [`SkinSolverParams`] for the defaults).
+    pub fn set_solver(&mut self, params: SkinSolverParams) {
+        self.solver = params.linear;
+        self.system.set_preconditioner(params.preconditioner);
     }
 
-    /// Chooses the preconditioner of the PCG solver (default block SSOR on the two halves of
-    /// a bisection, swept on two threads, `ω` = [`SSOR_OMEGA`]: about a quarter of block
-    /// Jacobi's iterations on the tissue systems; the serial `BlockSsor` takes fewer
-    /// iterations but is slower on two cores: docs/performance.md).
-    pub fn set_preconditioner(&mut self, preconditioner: Preconditioner) {
-        self.system.set_preconditioner(preconditioner);
-    }
-
-    /// The preconditioner of the PCG solver.
+    /// How the implicit system is solved.
     #[must_use]
-    pub fn preconditioner(&self) -> Preconditioner {
-        self.system.preconditioner()
+    pub fn solver(&self) -> SkinSolverParams {
+        SkinSolverParams {
+            linear: self.solver,
+            preconditioner: self.system.preconditioner(),
+        }
+    }
+
+    /// Lumped masses, kg, indexed like [`TissueMesh::positions`] (zero for vertices in no
+    /// active tet).
+    #[must_use]
+    pub fn mass(&self) -> &[f64] {
+        &self.mass
+    }
+
+    /// Inverse masses, 1/kg: zero for fixed vertices and vertices in no active tet.
+    #[must_use]
+    pub fn inv_mass(&self) -> &[f64] {
+        &self.inv_mass
+    }
+
+    /// Fixes a vertex (it then moves only kinematically: by [`SkinBody::set_pose`] or not at
+    /// all) or frees it again. Only vertices of the simulated tets can be freed; the skeleton
+    /// layer can be freed too (it then hangs on the tissue), which the layered model does not
+    /// expect and the caller takes on.
+    pub fn set_fixed(&mut self, vertex: usize, fixed: bool) -> Result<(), SkinError> {
+        let Some(l) = self.dofs.iter().position(|&g| g as usize == vertex) else {
+            return Err(SkinError::NotSimulated {
+                vertex,
+                vertices: self.x.len(),
+            });
+        };
+        if self.constrained[l] == fixed {
+            return Ok(());
+        }
+        self.constrained[l] = fixed;
+        self.mesh.fixed[vertex] = fixed;
+        self.inv_mass[vertex] = if fixed || self.mass[vertex] == 0.0 {
+            0.0
+        } else {
+            1.0 / self.mass[vertex]
+        };
+        if fixed {
+            self.v[vertex] = DVec3::ZERO;
+        }
+        let (edges, tets) = self.assembly.elements();
+        let (edges, tets) = (edges.to_vec(), tets.to_vec());
+        self.assembly = Assembly::new(
+            &self.system.pattern().clone(),
+            &self.local_of(),
+            &self.constrained,
+            edges,
+            tets,
+        );
+        self.partition = TetPartition::new(&self.mesh.tets, &self.mesh.positions, &self.inv_mass);
+        Ok(())
+    }
+
+    /// Global vertex → local DOF index (`u32::MAX` for non-DOFs).
+    fn local_of(&self) -> Vec<u32> {
+        let mut local = vec![NONE; self.x.len()];
+        for (l, &g) in self.dofs.iter().enumerate() {
+            local[g as usize] = l as u32;
+        }
+        local
     }
 
     /// The material.

@@ -102,4 +102,14 @@ pub enum SkinError {
         /// The vertex (index in the tissue mesh).
         vertex: usize,
     },
+    /// A vertex that no simulated tet holds was asked to be freed.
+    #[error(
+        "vertex {vertex} (of {vertices}) is in no simulated tet, so it cannot be freed; widen the region instead"
+    )]
+    NotSimulated {
+        /// The vertex.
+        vertex: usize,
+        /// Vertices of the mesh.
+        vertices: usize,
+    },
 }

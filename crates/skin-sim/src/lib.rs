@@ -33,7 +33,7 @@ pub mod material;
 pub mod partition;
 pub mod refine;
 
-pub use body::{DEFAULT_CG, SSOR_OMEGA, SkinBody, SkinStepStats};
+pub use body::{DEFAULT_CG, SSOR_OMEGA, SkinBody, SkinSolverParams, SkinStepStats};
 pub use error::SkinError;
 pub use layers::{LayerProportions, Region, TetLayerBuilder, TissueMesh};
 pub use material::{LayerMaterial, TissueMaterial, VolumeRange};

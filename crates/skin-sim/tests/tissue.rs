@@ -129,7 +129,7 @@ fn region_limits_tets_and_fixes_the_rest() {
     for (i, p) in body.mesh.positions.iter().enumerate() {
         if p.y < 0.09 || p.y > 0.21 {
             assert!(
-                body.inv_mass[i] == 0.0,
+                body.inv_mass()[i] == 0.0,
                 "vertex outside the region must be fixed"
             );
         }
@@ -185,7 +185,10 @@ fn free_body_conserves_momentum() {
         ..TissueMaterial::default()
     };
     let mut body = SkinBody::new(mesh, mat).expect("body");
-    body.set_linear_solver(snug_numerics::implicit::LinearSolver::Cholesky);
+    body.set_solver(skin_sim::SkinSolverParams {
+        linear: snug_numerics::implicit::LinearSolver::Cholesky,
+        ..Default::default()
+    });
     // deform and spin
     for (i, x) in body.x.iter_mut().enumerate() {
         *x += 0.003
@@ -202,8 +205,8 @@ fn free_body_conserves_momentum() {
         let mut p = DVec3::ZERO;
         let mut l = DVec3::ZERO;
         for i in 0..b.x.len() {
-            p += b.mass[i] * b.v[i];
-            l += b.mass[i] * b.x[i].cross(b.v[i]);
+            p += b.mass()[i] * b.v[i];
+            l += b.mass()[i] * b.x[i].cross(b.v[i]);
         }
         (p, l)
     };

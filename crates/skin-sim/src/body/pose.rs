@@ -276,6 +276,36 @@ mod tests {
         );
     }
 
+    /// A freed skeleton-layer vertex moves under gravity; fixing it again holds it; a vertex in
+    /// no simulated tet cannot be freed.
+    #[test]
+    fn set_fixed_frees_and_holds() {
+        let mut body = tube(TissueMaterial {
+            gravity: true,
+            gravity_support: false,
+            ..TissueMaterial::default()
+        });
+        let v = (0..body.x.len())
+            .find(|&i| body.mesh.fixed[i])
+            .expect("a fixed vertex");
+        assert_eq!(body.inv_mass()[v], 0.0);
+        body.set_fixed(v, false).expect("free");
+        assert!(body.inv_mass()[v] > 0.0);
+        let x0 = body.x[v];
+        for _ in 0..10 {
+            body.step(1.0 / 60.0).expect("step");
+        }
+        assert!(body.x[v].y < x0.y, "the freed vertex did not move down");
+        body.set_fixed(v, true).expect("fix");
+        let x1 = body.x[v];
+        body.step(1.0 / 60.0).expect("step");
+        assert_eq!(body.x[v], x1);
+        assert!(matches!(
+            body.set_fixed(body.x.len() + 3, false),
+            Err(SkinError::NotSimulated { .. })
+        ));
+    }
+
     #[test]
     fn bad_poses_are_refused() {
         let mut body = tube(TissueMaterial::default());
