@@ -51,6 +51,8 @@ const ROWS: &[(&str, &str)] = &[
     ("scenes/human-belt.ron", "-"),
     // MakeHuman male, tights (paper Fig. 6: trousers; no Table 1 row).
     ("scenes/human-tights.ron", "-"),
+    // Moving figures (beyond the paper).
+    ("scenes/human-arm-raise-bracelet.ron", "-"),
 ];
 
 fn machine() -> String {
