@@ -4,8 +4,10 @@
 //! copy — [`mesh`] (triangle surfaces and a strict OBJ reader), [`sparse`] (symmetric 3×3
 //! block-sparse matrices whose pattern is built once), [`solve`] (block-Jacobi or block-SSOR
 //! preconditioned, constraint-filtered CG after Baraff–Witkin 1998, and a faer sparse
-//! Cholesky) and [`implicit`] (assembly of the implicit-Euler system
-//! `(M − h·D − h²·K)·Δv = h·(f + h·K·v)`, Baraff–Witkin's eq. 6).
+//! Cholesky in `f64` or mixed precision), [`ordering`] (minimum-degree and nested-dissection
+//! orderings, level-set bisection and the pieces of a geometric cut) and [`implicit`]
+//! (assembly of the implicit-Euler system `(M − h·D − h²·K)·Δv = h·(f + h·K·v)`,
+//! Baraff–Witkin's eq. 6).
 //!
 //! What it is not: a general linear-algebra library or a physics engine. It knows nothing of
 //! tissue or cloth; the engines assemble their forces into an [`implicit::ImplicitSystem`].
@@ -42,6 +44,7 @@ pub mod section;
 pub use glam::{DMat3, DVec3};
 pub mod gather;
 pub mod implicit;
+pub mod ordering;
 mod precond;
 pub mod solve;
 pub mod sparse;

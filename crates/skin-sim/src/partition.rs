@@ -15,6 +15,12 @@
 //! exactly that serial sweep). Only the order differs from the plain sweep in id order.
 //! Tets of four fixed vertices are left out, as the serial sweep skips them.
 //!
+//! The cut is a plane, not a graph separator ([`snug_numerics::ordering`] has both): the
+//! balanced vertex separator of a level-set bisection cuts a limb across its length, and the
+//! tets straddling a plane are the interface here, not a set of vertices. The pieces of the
+//! cut (bounding box, axis, order along it, the prefix that carries half the weight) are the
+//! shared ones.
+//!
 //! The vertices are renumbered so that each half is a contiguous range (positions are
 //! gathered into that order on entry and scattered back on exit), which lets the two halves
 //! write their own slices without locks or `unsafe`.
@@ -32,6 +38,7 @@ use crate::forces::tet_volume;
 use glam::DVec3;
 use rayon::prelude::*;
 use snug_numerics::gather::gather4;
+use snug_numerics::ordering;
 
 /// Below this many tets the two parts run one after the other on the calling thread (same
 /// result).
@@ -93,33 +100,22 @@ impl TetPartition {
             }
         }
         // the axis of the shortest extent of the movable vertices; vertices in order along it
-        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-        for (v, p) in positions[..vertices].iter().enumerate() {
-            if corners[v] > 0 && p.is_finite() {
-                lo = lo.min(*p);
-                hi = hi.max(*p);
-            }
-        }
-        let ext = (hi - lo).to_array();
-        let axis = (0..3)
-            .min_by(|&a, &b| ext[a].total_cmp(&ext[b]))
-            .unwrap_or(0);
+        let (lo, hi) = ordering::bounding_box(
+            positions[..vertices]
+                .iter()
+                .enumerate()
+                .filter(|(v, p)| corners[*v] > 0 && p.is_finite())
+                .map(|(_, p)| *p),
+        );
+        let axis = ordering::shortest_axis(hi - lo);
         let mut order: Vec<u32> = (0..vertices as u32).collect();
-        order.sort_by(|&a, &b| {
-            positions[a as usize][axis]
-                .total_cmp(&positions[b as usize][axis])
-                .then(a.cmp(&b))
-        });
+        ordering::sort_along(&mut order, positions, axis);
         let mut half = vec![1u8; vertices];
         let corners = |v: u32| corners[v as usize];
         let total: usize = (0..vertices as u32).map(corners).sum();
-        let mut acc = 0;
-        for &v in &order {
-            if 2 * acc >= total {
-                break;
-            }
+        let half0 = ordering::balanced_prefix(&order, corners, total, 0);
+        for &v in &order[..half0] {
             half[v as usize] = 0;
-            acc += corners(v);
         }
         // only the vertices of movable tets take part
         let used = |v: u32, h: u8| corners(v) > 0 && half[v as usize] == h;

@@ -2,10 +2,10 @@
 //! running in parallel ([`crate::solve::Preconditioner::BlockSsorBisected`]).
 //!
 //! Plain block SSOR ([`crate::solve::Preconditioner::BlockSsor`]) is a chain of serial sweeps.
-//! Here the free rows are split by a breadth-first ordering from a pseudo-peripheral row into
-//! two halves that share no block and the separator between them: the rows of the far side
-//! next to the near side (for a limb or a torso tube, one cross-section: 86 of 2,496 rows on
-//! the bench arm, 200 of 6,600 on the torso). The halves are balanced by stored blocks. The
+//! Here the free rows are split by a breadth-first ordering from a pseudo-peripheral row
+//! ([`crate::ordering`]) into two halves that share no block and the separator between them:
+//! the rows of the far side next to the near side (for a limb or a torso tube, one
+//! cross-section: 86 of 2,496 rows on the bench arm, 200 of 6,600 on the torso). The halves are balanced by stored blocks. The
 //! rows are ordered half 0, half 1, separator, each in its original order, a half ascending or
 //! descending so that it ends next to the separator (then a forward sweep carries each half's
 //! updates into the separator: 11.2 CG iterations per step on the torso bench, 12.2 with
@@ -36,10 +36,10 @@
 //! result is bit-identical whatever the rayon thread count.
 
 use super::{PatternKey, block_inverse};
+use crate::ordering::{self, Adjacency, FreeRows};
 use crate::solve::{CgSettings, CgSystem, SolveError, SolveInfo};
 use crate::sparse::{BlockMatrix, BlockPattern};
 use glam::{DMat3, DVec3};
-use std::collections::VecDeque;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
@@ -74,45 +74,6 @@ struct Bisection {
     col: Vec<u32>,
 }
 
-/// Free neighbours of free row `i`.
-fn neighbours<'a>(
-    p: &'a BlockPattern,
-    constrained: &'a [bool],
-    i: usize,
-) -> impl Iterator<Item = usize> + 'a {
-    let (a, b) = p.row_range(i);
-    (a..b)
-        .map(move |k| p.col(k) as usize)
-        .filter(move |&j| j != i && !constrained[j])
-}
-
-/// Breadth-first order of the free rows from `start` (then from each unvisited free row in
-/// ascending order, for other components).
-fn bfs_order(p: &BlockPattern, constrained: &[bool], start: usize) -> Vec<usize> {
-    let n = p.n();
-    let mut seen = vec![false; n];
-    let mut order = Vec::with_capacity(n);
-    let mut queue = VecDeque::new();
-    let starts = std::iter::once(start).chain((0..n).filter(|&i| !constrained[i]));
-    for s in starts {
-        if seen[s] || constrained[s] {
-            continue;
-        }
-        seen[s] = true;
-        queue.push_back(s);
-        while let Some(i) = queue.pop_front() {
-            order.push(i);
-            for j in neighbours(p, constrained, i) {
-                if !seen[j] {
-                    seen[j] = true;
-                    queue.push_back(j);
-                }
-            }
-        }
-    }
-    order
-}
-
 impl Bisection {
     fn update(&mut self, p: &Arc<BlockPattern>, constrained: &[bool]) {
         if self.key.is_current(p, constrained) {
@@ -129,12 +90,19 @@ impl Bisection {
         let Some(first) = (0..n).find(|&i| !constrained[i]) else {
             return;
         };
-        // Pseudo-peripheral start: the last row reached from the first free row (George–Liu).
-        let probe = bfs_order(p, constrained, first);
-        let start = probe.last().copied().unwrap_or(first);
-        let order = bfs_order(p, constrained, start);
-        let weight = |i: usize| neighbours(p, constrained, i).count() + 1;
+        let graph = FreeRows {
+            pattern: p,
+            constrained,
+        };
+        let is_free = |i: usize| !constrained[i];
+        // Level sets from a pseudo-peripheral row: the last row reached from the first free
+        // row (George–Liu).
+        let start = ordering::pseudo_peripheral(&graph, first, is_free);
+        let order = ordering::breadth_first(&graph, start, is_free);
+        let weight = |i: usize| graph.neighbours(i).count() + 1;
         let total: usize = order.iter().map(|&i| weight(i)).sum();
+        let touches_half0 =
+            |part: &[u8], i: usize| ordering::on_boundary(&graph, i, |j| part[j] == 0);
         // part 0: the first rows of the order, part 1 the rest but the separator (part 2): the
         // rows of part 1 with a neighbour in part 0. Half 0 is sized so that the two halves
         // balance once the separator is taken out of half 1.
@@ -142,23 +110,19 @@ impl Bisection {
         let mut sep_weight = 0;
         for _ in 0..2 {
             part.fill(1);
-            let mut acc = 0;
-            for &i in &order {
-                if 2 * acc + sep_weight >= total {
-                    break;
-                }
+            let half0 = ordering::balanced_prefix(&order, weight, total, sep_weight);
+            for &i in &order[..half0] {
                 part[i] = 0;
-                acc += weight(i);
             }
             sep_weight = 0;
             for &i in &order {
-                if part[i] == 1 && neighbours(p, constrained, i).any(|j| part[j] == 0) {
+                if part[i] == 1 && touches_half0(&part, i) {
                     sep_weight += weight(i);
                 }
             }
         }
         for &i in &order {
-            if part[i] == 1 && neighbours(p, constrained, i).any(|j| part[j] == 0) {
+            if part[i] == 1 && touches_half0(&part, i) {
                 part[i] = 2;
             }
         }
