@@ -23,8 +23,9 @@
 //! buffers, then gathers them into the shared implicit system in a fixed order (results are
 //! bit-identical for any thread count), adds the precomputed linear forces (bending, seams,
 //! drag), and solves `(M − h·∂f/∂v − h²·∂f/∂x)·Δv = h·(f + h·∂f/∂x·v)` with
-//! sparse Cholesky (default: faer's supernodal factor of each step's matrix, in single precision
-//! refined by CG to a relative residual of 1e-10 in double, with a double-precision fallback) or
+//! sparse Cholesky (default: [`snug_numerics::solve::CholeskySolver`], faer's supernodal factor
+//! of each step's matrix in single precision refined by CG to a relative residual of 1e-10 in
+//! double, with a double-precision fallback) or
 //! [`snug_numerics`]' warm-started block-Jacobi CG (unconverged on stiff fabrics). Indefinite
 //! Jacobian parts are clamped (see [`forces`]) so the system is SPD. The matrix keeps the
 //! mesh's one-ring stencil: bending's wing–wing couplings are lumped onto the diagonal (a
@@ -51,7 +52,6 @@ pub mod forces;
 pub mod garments;
 mod par;
 mod params;
-mod solver;
 
 pub use cloth::{Cloth, ClothBuilder, ContactHold};
 pub use error::ClothError;

@@ -23,11 +23,11 @@ use crate::fabric::Fabric;
 use crate::forces::{Hinge, TriangleRest};
 use crate::garments::seam_gap;
 use crate::params::{Attachment, ClothParams};
-use crate::solver::ClothCholesky;
 use fit_in::Morph;
 use glam::{DMat3, DVec2, DVec3};
 use linear::WingCouplings;
 use snug_numerics::implicit::{DirectionConstraint, ImplicitSystem};
+use snug_numerics::solve::CholeskySolver;
 use snug_numerics::sparse::BlockPattern;
 use std::sync::Arc;
 
@@ -77,8 +77,9 @@ pub struct Cloth {
     vert_ptr: Vec<u32>,
     vert_src: Vec<u32>,
     dv: Vec<DVec3>,
-    /// The cloth's own sparse Cholesky (used when `params.solver` is `Cholesky`).
-    cholesky: Option<ClothCholesky>,
+    /// The sparse Cholesky, mixed precision, ordered by AMD or nested dissection (used when
+    /// `params.solver` is `Cholesky`).
+    cholesky: Option<CholeskySolver>,
     /// Contact holds for the next step only (see [`Cloth::set_contact_constraints`]).
     contacts: Vec<DirectionConstraint>,
     /// Forces of the last step's holds.

@@ -8,11 +8,12 @@ use crate::forces;
 use crate::par::ParallelIterator;
 use crate::par::{IndexedParallelIterator, in_pool, min_len, par_iter, par_iter_mut};
 use crate::params::ClothStepStats;
-use crate::solver::ClothCholesky;
 use glam::{DMat3, DVec3};
 use snug_numerics::gather::gather3;
 use snug_numerics::implicit::LinearSolver;
-use snug_numerics::solve::SolveError;
+use snug_numerics::solve::{
+    CholeskyOptions, CholeskyOrdering, CholeskyPrecision, CholeskySolver, SolveError,
+};
 use std::time::Instant;
 
 /// Elements per rayon task in the per-triangle kernel.
@@ -21,7 +22,8 @@ const TRI_CHUNK: usize = 512;
 const GATHER_CHUNK: usize = 2048;
 
 impl Cloth {
-    /// Solves the assembled system with [`ClothCholesky`] (analysed on first use and whenever
+    /// Solves the assembled system with a mixed-precision [`CholeskySolver`] ordered by AMD or
+    /// nested dissection at the current positions (analysed on first use and whenever
     /// the constrained set changes).
     fn solve_cholesky(&mut self) -> Result<snug_numerics::solve::SolveInfo, SolveError> {
         let pattern = self.system.pattern();
@@ -30,10 +32,13 @@ impl Cloth {
             None => true,
         };
         if fresh {
-            self.cholesky = Some(ClothCholesky::new(
+            self.cholesky = Some(CholeskySolver::with_options(
                 pattern.clone(),
                 &self.constrained,
-                &self.x,
+                CholeskyOptions {
+                    ordering: CholeskyOrdering::AmdOrDissection { positions: &self.x },
+                    precision: CholeskyPrecision::Mixed,
+                },
             )?);
         }
         match self.cholesky.as_mut() {
@@ -291,7 +296,6 @@ mod tests {
     /// the ordering with fewer flops.
     #[test]
     fn cloth_cholesky_matches_numerics_cholesky() {
-        use snug_numerics::solve::CholeskySolver;
         let size = garments::TubeSize {
             top_circumference: 0.5,
             bottom_circumference: 0.6,
@@ -323,7 +327,17 @@ mod tests {
             .expect("analysis")
             .solve(a, b, &mut reference)
             .expect("solve");
-        let mut ours = ClothCholesky::new(a.pattern.clone(), c, &cloth.x).expect("analysis");
+        let mut ours = CholeskySolver::with_options(
+            a.pattern.clone(),
+            c,
+            CholeskyOptions {
+                ordering: CholeskyOrdering::AmdOrDissection {
+                    positions: &cloth.x,
+                },
+                precision: CholeskyPrecision::Mixed,
+            },
+        )
+        .expect("analysis");
         let scale = reference.iter().map(|v| v.length()).fold(0.0, f64::max);
         let mut mixed = start.clone();
         let info = ours

@@ -9,7 +9,10 @@
 mod cholesky;
 pub(crate) mod pcg;
 
-pub use cholesky::CholeskySolver;
+pub use cholesky::{
+    CholeskyOptions, CholeskyOrdering, CholeskyPrecision, CholeskySolver, MIXED_MAX_ITERATIONS,
+    MIXED_TOLERANCE,
+};
 pub use pcg::{CgWorkspace, solve_pcg, solve_pcg_with};
 
 use crate::sparse::BlockMatrix;
