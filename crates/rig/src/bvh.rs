@@ -67,12 +67,15 @@ pub struct BvhMapping {
     pub ramp: f64,
 }
 
+#[cfg(feature = "serde")]
 fn default_scale() -> f64 {
     0.01
 }
+#[cfg(feature = "serde")]
 fn default_true() -> bool {
     true
 }
+#[cfg(feature = "serde")]
 fn default_ramp() -> f64 {
     0.5
 }

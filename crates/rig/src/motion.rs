@@ -28,10 +28,12 @@ pub struct Keyframes {
     pub root: Vec<RootKey>,
 }
 
+#[cfg(feature = "serde")]
 fn default_looped() -> bool {
     true
 }
 
+#[cfg(feature = "serde")]
 fn default_ramp() -> f64 {
     0.5
 }
