@@ -482,13 +482,7 @@ Frame Time: 0.5
 
     fn rig() -> Skeleton {
         // the rig's arm hangs down at rest; the BVH's arm is horizontal (a T-pose)
-        let b = |name: &str, parent: Option<&str>, head: [f64; 3], tail: [f64; 3]| BoneSpec {
-            name: name.into(),
-            parent: parent.map(Into::into),
-            head: DVec3::from_array(head),
-            tail: DVec3::from_array(tail),
-            roll: 0.0,
-        };
+        let b = BoneSpec::new;
         Skeleton::new(vec![
             b("pelvis", None, [0.0, 0.9, 0.0], [0.0, 1.0, 0.0]),
             b("upperarm", Some("pelvis"), [0.0, 1.0, 0.0], [0.0, 0.7, 0.0]),

@@ -18,13 +18,7 @@
 //! use glam::{DQuat, DVec3};
 //! use snug_rig::{BoneSpec, Pose, Skeleton, SkinWeights, SkinningMethod, skin_points};
 //!
-//! let bone = |name: &str, parent: Option<&str>, head: [f64; 3], tail: [f64; 3]| BoneSpec {
-//!     name: name.into(),
-//!     parent: parent.map(Into::into),
-//!     head: DVec3::from_array(head),
-//!     tail: DVec3::from_array(tail),
-//!     roll: 0.0,
-//! };
+//! let bone = BoneSpec::new;
 //! let skeleton = Skeleton::new(vec![
 //!     bone("upperarm", None, [0.0, 0.0, 0.0], [0.3, 0.0, 0.0]),
 //!     bone("lowerarm", Some("upperarm"), [0.3, 0.0, 0.0], [0.55, 0.0, 0.0]),

@@ -96,13 +96,7 @@ mod tests {
     use crate::skeleton::BoneSpec;
 
     fn arm() -> Skeleton {
-        let b = |name: &str, parent: Option<&str>, head: [f64; 3], tail: [f64; 3]| BoneSpec {
-            name: name.into(),
-            parent: parent.map(Into::into),
-            head: DVec3::from_array(head),
-            tail: DVec3::from_array(tail),
-            roll: 0.0,
-        };
+        let b = BoneSpec::new;
         Skeleton::new(vec![
             b("root", None, [0.0, 0.0, 0.0], [0.0, 0.1, 0.0]),
             b("upper", Some("root"), [0.0, 0.0, 0.0], [0.3, 0.0, 0.0]),

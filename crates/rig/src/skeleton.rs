@@ -39,6 +39,19 @@ pub struct BoneSpec {
     pub roll: f64,
 }
 
+impl BoneSpec {
+    /// A bone from its name, parent's name, head and tail (m), with no roll.
+    pub fn new(name: &str, parent: Option<&str>, head: [f64; 3], tail: [f64; 3]) -> Self {
+        BoneSpec {
+            name: name.into(),
+            parent: parent.map(Into::into),
+            head: DVec3::from_array(head),
+            tail: DVec3::from_array(tail),
+            roll: 0.0,
+        }
+    }
+}
+
 impl Skeleton {
     /// Builds a skeleton from bones listed parents first. Errors name the bone: duplicate
     /// names, a parent listed after its child or missing, no or several roots, non-finite
@@ -280,13 +293,7 @@ mod tests {
     use super::*;
 
     fn bone(name: &str, parent: Option<&str>, head: [f64; 3], tail: [f64; 3]) -> BoneSpec {
-        BoneSpec {
-            name: name.into(),
-            parent: parent.map(Into::into),
-            head: DVec3::from_array(head),
-            tail: DVec3::from_array(tail),
-            roll: 0.0,
-        }
+        BoneSpec::new(name, parent, head, tail)
     }
 
     #[test]

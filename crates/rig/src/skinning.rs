@@ -119,13 +119,7 @@ mod tests {
     use crate::skeleton::{BoneSpec, Skeleton};
 
     fn two_bones() -> (Skeleton, SkinWeights) {
-        let b = |name: &str, parent: Option<&str>, head: [f64; 3], tail: [f64; 3]| BoneSpec {
-            name: name.into(),
-            parent: parent.map(Into::into),
-            head: DVec3::from_array(head),
-            tail: DVec3::from_array(tail),
-            roll: 0.0,
-        };
+        let b = BoneSpec::new;
         let s = Skeleton::new(vec![
             b("upper", None, [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]),
             b("lower", Some("upper"), [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]),

@@ -37,8 +37,8 @@ use crate::constraint::{
 use crate::forces::tet_volume;
 use glam::DVec3;
 use snug_numerics::gather::gather4;
-use snug_numerics::par::prelude::*;
 use snug_numerics::ordering;
+use snug_numerics::par::prelude::*;
 
 /// Below this many tets the two parts run one after the other on the calling thread (same
 /// result).
