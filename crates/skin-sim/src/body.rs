@@ -613,6 +613,7 @@ impl SkinBody {
         let t0 = Instant::now();
         let mut stats = SkinStepStats::default();
         self.add_gravity_support();
+        self.add_pose_frame_damping(h);
         self.global_volume_forces(h);
         stats.global_volume_seconds = t0.elapsed().as_secs_f64();
         self.assemble(h);

@@ -9,7 +9,9 @@
 //!   skeleton exactly);
 //! - every edge spring takes its rest length from the posed shape, so a bent elbow is the
 //!   tissue's rest shape and is not fought back to straight (the tets keep the rest volumes
-//!   of the bind pose: tissue volume does not change with the pose).
+//!   of the bind pose: tissue volume does not change with the pose);
+//! - the global damping acts on the velocity relative to the pose's, so a swinging limb is
+//!   not held back by it.
 //!
 //! Gravity support: the shipped surfaces are the shape of a body standing in gravity, so the
 //! rest shape is the loaded shape. With [`crate::TissueMaterial::gravity`] and
@@ -112,6 +114,27 @@ impl SkinBody {
             if self.inv_mass[i] > 0.0 {
                 let up = -self.mass[i] * GRAVITY;
                 self.external_force[i] += if rot.is_empty() { up } else { rot[i] * up };
+            }
+        }
+    }
+
+    /// The global (mass-proportional) damping acts on the velocity relative to the pose's:
+    /// `−c·m·(v − v_pose)`, so a limb swung by the skeleton is not held back by it. The
+    /// implicit part `−c·m·v` is in the assembly; this adds `c·m·v_pose` to the external
+    /// forces of the free vertices (nothing for a still figure).
+    pub(super) fn add_pose_frame_damping(&mut self, h: f64) {
+        let c = self.material.global_damping;
+        let Some(p) = self.pose.as_ref() else {
+            return;
+        };
+        if !p.pending || c == 0.0 {
+            return;
+        }
+        for &g in &self.dofs {
+            let i = g as usize;
+            if self.inv_mass[i] > 0.0 {
+                let v_pose = (p.target[i] - p.previous[i]) / h;
+                self.external_force[i] += c * self.mass[i] * v_pose;
             }
         }
     }
