@@ -449,6 +449,9 @@ pub struct CouplingSpec {
     /// Hold garment vertices pressing on the skin to their normal velocity in the next cloth
     /// solve (default true; see docs/model.md). Off reproduces the paper's exchange alone.
     pub contact_constraints: bool,
+    /// Static friction in the cloth solve: a contact friction stopped is held to the skin point
+    /// while its force stays inside Coulomb's cone (default true; needs `contact_constraints`).
+    pub static_friction: bool,
 }
 
 impl Default for CouplingSpec {
@@ -461,6 +464,7 @@ impl Default for CouplingSpec {
             band_inside: 0.02,
             fit_in_friction: false,
             contact_constraints: true,
+            static_friction: true,
         }
     }
 }

@@ -58,6 +58,7 @@ pub fn run(
         subdivision: scene.coupling.subdivision,
         fit_in_friction: scene.coupling.fit_in_friction,
         contact_constraints: scene.coupling.contact_constraints,
+        static_friction: scene.coupling.static_friction,
     };
     let band = PrismBand::new(
         scene.coupling.band_outside.max(thickness),

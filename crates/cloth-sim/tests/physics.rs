@@ -394,6 +394,7 @@ fn contact_holds_carry_the_weight_and_keep_the_tangent_plane_free() {
         vertex: i,
         normal: DVec3::Y,
         velocity: DVec3::ZERO,
+        sticking: false,
     });
     c.set_contact_constraints(hold);
     c.step(1.0 / 60.0).expect("step");
@@ -413,4 +414,57 @@ fn contact_holds_carry_the_weight_and_keep_the_tangent_plane_free() {
     c.step(1.0 / 60.0).expect("step");
     assert!(c.contact_forces().is_empty());
     assert!(c.v.iter().any(|v| v.y < -0.1));
+}
+
+/// Sticking contact holds (static friction): a cloth on a 30° slope held at every vertex in
+/// all three directions ends the step at the velocity it is held to, and the holds' forces carry
+/// its whole weight (and the push to that velocity), the downhill part included, which a normal-only hold leaves to slide.
+#[test]
+fn sticking_holds_carry_the_whole_weight() {
+    use cloth_sim::ContactHold;
+    let mut g = square(0.2, 0.02);
+    for p in &mut g.positions {
+        *p = DVec3::new(-p.y, 0.0, p.z);
+    }
+    let theta = 30f64.to_radians();
+    let gravity = 9.81 * DVec3::new(theta.sin(), -theta.cos(), 0.0);
+    let params = ClothParams {
+        gravity,
+        ..Default::default()
+    };
+    for sticking in [true, false] {
+        let mut c = Cloth::from_garment(g.clone(), cotton(), params).expect("build");
+        let n = c.x.len() as u32;
+        let skin_v = DVec3::new(0.0, 0.0, 0.05);
+        c.set_contact_constraints((0..n).map(|i| ContactHold {
+            vertex: i,
+            normal: DVec3::Y,
+            velocity: skin_v,
+            sticking,
+        }));
+        c.step(1.0 / 60.0).expect("step");
+        let mass: f64 = c.mass.iter().sum();
+        let weight = mass * gravity;
+        let carried: DVec3 = c.contact_forces().iter().map(|(_, f)| *f).sum();
+        if sticking {
+            assert!(
+                c.v.iter().all(|v| (*v - skin_v).length() < 1e-12),
+                "a sticking vertex moved against its hold"
+            );
+            // the weight, and the force that brings the cloth to the held velocity in one step
+            let expect = -weight + mass * skin_v * 60.0;
+            assert!(
+                (carried - expect).length() < 1e-9 * weight.length(),
+                "holds carry {carried:?}, expected {expect:?}"
+            );
+        } else {
+            let slide = 9.81 * theta.sin() / 60.0;
+            assert!(c.v.iter().all(|v| (v.x - slide).abs() < 1e-3 * slide));
+            assert!(
+                (carried.y + weight.y).abs() < 1e-9 * weight.length()
+                    && carried.x.abs() < 1e-9 * weight.length(),
+                "holds carry {carried:?}, weight {weight:?}"
+            );
+        }
+    }
 }

@@ -45,6 +45,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         subdivision: 1,
         fit_in_friction: false,
         contact_constraints: true,
+        static_friction: true,
     };
     let mut stepper =
         CoupledStepper::new(skin, cloth, contact, PrismBand::new(0.01, 0.02)?, false)?;

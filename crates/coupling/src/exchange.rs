@@ -18,11 +18,7 @@
 //!    resting or squeezing garment keeps its grip — shared between the two sides by the same
 //!    momentum-conserving impulse;
 //! 3. position correction moves the cloth point out to `thickness` above the surface without
-//!    touching velocities (paper §5.2). Friction acts on velocities only, so a sticking contact
-//!    keeps zero relative velocity after every exchange but still creeps by the one step's
-//!    displacement `g·h²·sin θ` on a slope (1.1 mm per step at dt = 1/60 and 25°); taking that
-//!    displacement back (Bridson et al. 2002) makes squeezed garments jagged, so it is not
-//!    done;
+//!    touching velocities (paper §5.2);
 //! 4. (beyond the paper) the quasi-static contact reaction: the compressive normal part
 //!    `r = max(0, −f·n)` of the cloth vertex's internal + gravity force, evaluated at the
 //!    corrected positions ([`contact_reactions`]), is applied to the skin
@@ -36,6 +32,18 @@
 //!    implicit stiffness `−K·n nᵀ` for its next step. Without it a stiff garment on soft tissue
 //!    is an unstable explicit fixed-point iteration (gain `K/k_tissue > 1`: the skirt scenes
 //!    blew up within 25 steps); the stiffness vanishes at rest, so the equilibrium is unchanged.
+//! 5. (beyond the paper; [`ContactParams::static_friction`]) static friction in the cloth
+//!    solve. Friction on velocities alone acts after the implicit cloth step has moved the
+//!    cloth by `h·v` with the velocity gravity and tension gave it, so a sticking contact would
+//!    creep by `g·h²·sin θ` per step on a slope (68 mm/s at 24.6° and h = 1/60 s). A contact
+//!    whose slip step 2 stopped ([`ExchangeStats::sticking`]) is therefore held in the next
+//!    cloth solve to the skin point's whole velocity, and stays held while the force that hold
+//!    exerts stays inside Coulomb's cone (`|f_t| ≤ μ·max(f_n, r)`); outside it the contact is
+//!    released to slide with step 2's kinetic friction. The hold's tangential force is not
+//!    handed to the skin (the skin feels the garment's normal load and the kinetic impulses):
+//!    returning it explicitly makes the garment's in-plane stiffness an explicit load on the
+//!    tissue, with loop gain `k·h²/m` of order 10² on a tight band. The stepper's cloth thread
+//!    sets these holds.
 //!
 //! Every exchange conserves linear momentum exactly (tested). Contacts are resolved in a fixed
 //! order (cloth vertices, then subdivision points), so results are deterministic.
@@ -63,6 +71,11 @@ pub struct ContactParams {
     /// cloth solve (Baraff–Witkin contact constraints; beyond the paper; default `true`):
     /// without it a stiff tight garment's implicit step pulls it through the body.
     pub contact_constraints: bool,
+    /// Static friction in the cloth solve (beyond the paper; default `true`; needs
+    /// `contact_constraints`): a contact that friction stopped is held in the next cloth solve
+    /// to the skin point's whole velocity while its hold force stays inside Coulomb's cone
+    /// (module docs, step 5). Without it a sticking contact creeps by `g·h²·sin θ` per step.
+    pub static_friction: bool,
 }
 
 impl Default for ContactParams {
@@ -73,6 +86,7 @@ impl Default for ContactParams {
             subdivision: 1,
             fit_in_friction: false,
             contact_constraints: true,
+            static_friction: true,
         }
     }
 }
@@ -128,6 +142,9 @@ pub struct ExchangeStats {
     pub triangle_force: Vec<f64>,
     /// Cloth vertices in contact and their hits (for [`contact_reactions`]).
     pub vertex_contacts: Vec<(u32, SurfaceHit)>,
+    /// Cloth vertices whose contact static friction held in this exchange: the friction budget
+    /// covered the impulse that stops their tangential slip (in increasing order).
+    pub sticking: Vec<u32>,
 }
 
 /// One side of a contact: up to three particles with weights.
@@ -199,7 +216,8 @@ pub fn subdivision_weights(s: u32) -> Vec<[f64; 3]> {
 }
 
 /// Exchanges impulses between one cloth point (`cloth`) and the skin at `hit`.
-/// Returns the normal impulse on the skin (≥ 0, along −n) or `None` if not in contact.
+/// Returns the normal impulse on the skin (≥ 0, along −n) and whether static friction held the
+/// point (the friction budget covered the impulse that stops its tangential slip).
 fn resolve(
     hit: &SurfaceHit,
     skin_tri: [u32; 3],
@@ -208,7 +226,7 @@ fn resolve(
     skin: &mut SkinSurface,
     p: &ContactParams,
     load_impulse: f64,
-) -> f64 {
+) -> (f64, bool) {
     let skin_v = Virtual {
         idx: skin_tri,
         w: hit.barycentric,
@@ -219,6 +237,7 @@ fn resolve(
     let inv_s = skin_v.inv_mass(&skin.inv_mass);
     let inv_sum = inv_c + inv_s;
     let mut jn = 0.0;
+    let mut stuck = false;
     if inv_sum > 0.0 {
         let vc = cloth.velocity(c.v);
         let vs = skin_v.velocity(&skin.v);
@@ -240,8 +259,9 @@ fn resolve(
         let vt = vrel - vn * n;
         let vtl = vt.length();
         let budget = p.friction * jn.max(load_impulse);
+        let jt_full = vtl / inv_sum; // impulse that would stop the sliding
+        stuck = budget > 0.0 && budget >= jt_full;
         if vtl > 0.0 && budget > 0.0 {
-            let jt_full = vtl / inv_sum; // impulse that would stop the sliding
             let jt = budget.min(jt_full) / vtl * -vt;
             cloth.apply(jt, c.v, c.inv_mass);
             skin_v.apply(-jt, &mut skin.v, &skin.inv_mass);
@@ -251,7 +271,7 @@ fn resolve(
     if hit.signed_distance < p.thickness {
         cloth.translate((p.thickness - hit.signed_distance) * n, c.x, c.inv_mass);
     }
-    jn
+    (jn, stuck)
 }
 
 /// Buffers of [`exchange`], kept between exchanges so that they do not allocate. After an
@@ -367,7 +387,10 @@ pub fn exchange(
         let tri = tris[hit.triangle as usize];
         stats.vertex_contacts.push((i as u32, hit));
         let load = cloth.load.get(i).copied().unwrap_or(0.0) * cloth.dt;
-        let j = resolve(&hit, tri, v, &mut cloth, skin, p, load);
+        let (j, stuck) = resolve(&hit, tri, v, &mut cloth, skin, p, load);
+        if stuck {
+            stats.sticking.push(i as u32);
+        }
         if j > 0.0 {
             stats.impulses += 1;
             stats.triangle_impulse[hit.triangle as usize] += j;
@@ -404,7 +427,7 @@ pub fn exchange(
             stats.contacts += 1;
             stats.max_depth_before = stats.max_depth_before.max(-hit.signed_distance);
             let v = Virtual { idx: t, w, n: 3 };
-            let j = resolve(
+            let (j, _) = resolve(
                 &hit,
                 tris[hit.triangle as usize],
                 v,
@@ -690,6 +713,7 @@ mod tests {
                 subdivision,
                 fit_in_friction: false,
                 contact_constraints: true,
+                static_friction: true,
             };
             let mut scratch = ExchangeScratch::default();
             let st = exchange(
@@ -767,6 +791,7 @@ mod tests {
             subdivision: 1,
             fit_in_friction: false,
             contact_constraints: true,
+            static_friction: true,
         };
         let mut scratch = ExchangeScratch::default();
         exchange(
@@ -802,6 +827,7 @@ mod tests {
             subdivision: 0,
             fit_in_friction: false,
             contact_constraints: true,
+            static_friction: true,
         };
         let mut scratch = ExchangeScratch::default();
         let hit = dph.query(x[0]).expect("hit");
@@ -848,6 +874,7 @@ mod tests {
                 subdivision: 0,
                 fit_in_friction: false,
                 contact_constraints: true,
+                static_friction: true,
             };
             let mut scratch = ExchangeScratch::default();
             exchange(

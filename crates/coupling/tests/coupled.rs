@@ -66,6 +66,7 @@ fn contact(mu: f64) -> ContactParams {
         subdivision: 1,
         fit_in_friction: false,
         contact_constraints: true,
+        static_friction: true,
     }
 }
 

@@ -62,6 +62,7 @@ fn band_pressure_follows_laplace() {
         subdivision: 0,
         fit_in_friction: false,
         contact_constraints: true,
+        static_friction: true,
     };
     let mut st = CoupledStepper::new(
         body,

@@ -11,16 +11,22 @@ pub struct ContactHold {
     pub vertex: u32,
     /// The body's outward surface normal there.
     pub normal: DVec3,
-    /// The velocity to end the step with, m/s (only its normal part is held).
+    /// The velocity to end the step with, m/s: its normal part, or all of it if `sticking`.
     pub velocity: DVec3,
+    /// A sticking contact (static friction): hold the whole velocity, not only its normal
+    /// part.
+    pub sticking: bool,
 }
 
 impl Cloth {
     /// Contact constraints for the next step only (Baraff & Witkin 1998 §5.3). Each
     /// [`ContactHold`] ends the step with velocity `velocity` along its normal (a sliding
-    /// contact, free in the tangent plane). A coupling layer passes the vertices pressing on a body, so the
-    /// implicit solve cannot pull a tight garment through, or along, the surface it lies on in
-    /// one step; the force each hold needed is read back with [`Cloth::contact_forces`].
+    /// contact, free in the tangent plane) or, if `sticking`, with all of `velocity` (static
+    /// friction holds it to the body point). A coupling layer passes the vertices pressing on a
+    /// body, so the implicit solve cannot pull a tight garment through the surface it lies on
+    /// in one step, nor move a sticking vertex along it; the force each hold needed is read
+    /// back with [`Cloth::contact_forces`] (for a sticking hold its tangential part is the
+    /// static friction force, for the coupling's Coulomb test).
     /// Pinned vertices, out-of-range indices and non-finite entries are ignored; the list is
     /// cleared by [`Cloth::step`].
     pub fn set_contact_constraints(&mut self, holds: impl IntoIterator<Item = ContactHold>) {
@@ -35,7 +41,7 @@ impl Cloth {
             };
             self.contacts.push(DirectionConstraint {
                 vertex: h.vertex,
-                normal: Some(n),
+                normal: (!h.sticking).then_some(n),
                 dv: h.velocity - self.v[k],
             });
         }

@@ -35,6 +35,10 @@ pub(super) fn cloth_worker(
     let mut cloth_k = vec![0.0; cloth.x.len()];
     let mut cloth_load = vec![0.0; cloth.x.len()];
     let mut holds: Vec<ContactHold> = Vec::new();
+    // Static friction: per cloth vertex, whether its contact is held sticking in the next
+    // cloth step; and the holds of the step just taken, for the Coulomb test on their forces.
+    let mut sticks = vec![false; cloth.x.len()];
+    let mut held: Vec<ContactHold> = Vec::new();
     // Per-exchange buffers, kept so the cloth thread does not allocate per step.
     let mut force = Vec::with_capacity(cloth.x.len());
     let mut cloth_normals = Vec::with_capacity(cloth.x.len());
@@ -50,6 +54,8 @@ pub(super) fn cloth_worker(
             }
             ClothCmd::Step(dt) => {
                 let t0 = Instant::now();
+                held.clear();
+                held.extend_from_slice(&holds);
                 cloth.set_contact_constraints(holds.drain(..));
                 // `Cloth::step` runs in the pool itself (see `in_pool`).
                 match cloth.step(dt) {
@@ -113,6 +119,17 @@ pub(super) fn cloth_worker(
                         &mut cloth_load,
                     );
                     let penetration = max_penetration_after(&dph, &cloth.x, &mut scratch);
+                    if params.static_friction {
+                        sticking_contacts(
+                            &stats.sticking,
+                            &held,
+                            cloth.contact_forces(),
+                            &cloth_normals,
+                            &cloth_load,
+                            step_params.friction,
+                            &mut sticks,
+                        );
+                    }
                     if params.contact_constraints {
                         hold_pressing_vertices(
                             HoldInputs {
@@ -120,6 +137,7 @@ pub(super) fn cloth_worker(
                                 force: &force,
                                 inv_mass: &inv_mass,
                                 cloth_v: &cloth.v,
+                                sticks: &sticks,
                                 thickness: params.thickness,
                                 dt,
                             },
@@ -158,6 +176,8 @@ struct HoldInputs<'a> {
     inv_mass: &'a [f64],
     /// Cloth velocities after the exchange.
     cloth_v: &'a [DVec3],
+    /// Per cloth vertex: whether its contact sticks in the next step ([`sticking_contacts`]).
+    sticks: &'a [bool],
     thickness: f64,
     dt: f64,
 }
@@ -171,8 +191,8 @@ struct HoldInputs<'a> {
 /// equilibrium, centimetres inside the body, and only the position correction brings it back;
 /// the band then tunnels, or its vertices, corrected along different facet normals, chatter.
 /// The factor 2 is hysteresis: a held vertex ends at the offset, so it stays held while it
-/// keeps pressing. Friction stays in the exchange (why the holds are normal-only:
-/// docs/model.md, "Contact").
+/// keeps pressing. A sticking contact (`inp.sticks`, static friction) is held in all three
+/// directions: tangentially to the skin point's velocity too (docs/model.md, "Contact").
 fn hold_pressing_vertices(
     inp: HoldInputs<'_>,
     dph: &Dph,
@@ -198,11 +218,66 @@ fn hold_pressing_vertices(
         // exchange (friction and the reaction see it); the correction that follows is 1 % of
         // the thickness.
         let normal_speed = vs.dot(n) + (0.99 * inp.thickness - h.signed_distance) / inp.dt;
+        let sticking = inp.sticks.get(i).copied().unwrap_or(false);
+        let along = if sticking { vs } else { inp.cloth_v[i] };
         out.push(ContactHold {
             vertex: i as u32,
             normal: n,
-            velocity: inp.cloth_v[i] + (normal_speed - inp.cloth_v[i].dot(n)) * n,
+            velocity: along + (normal_speed - along.dot(n)) * n,
+            sticking,
         });
+    }
+}
+
+/// Static friction (docs/model.md, "Contact"): which contacts are held sticking in the next
+/// cloth step. A contact held sticking in the step just taken stays sticking while the force
+/// that hold exerted is inside Coulomb's cone, `|f_t| ≤ μ·max(f_n, r)` (`f_n`: the hold force's
+/// normal part, `r`: the quasi-static normal load `load`), and is released to slide with the
+/// exchange's kinetic friction outside it; any other contact sticks if this exchange's Coulomb
+/// friction stopped it (`stopped`). The cone decides for a held contact even where the exchange
+/// did not see it (the skin moved during the step, so a vertex held at the contact offset can
+/// end it up to the holds' 2 × thickness away). The force is split against the cloth's own normal (`normals`,
+/// oriented like the skin's), as `r` is: a tight garment's normal load is normal to the cloth,
+/// and measured against a skin facet that tilts under the cloth it would leak into `f_t`.
+fn sticking_contacts(
+    stopped: &[u32],
+    held: &[ContactHold],
+    hold_forces: &[(u32, DVec3)],
+    normals: &[DVec3],
+    load: &[f64],
+    friction: f64,
+    sticks: &mut [bool],
+) {
+    sticks.fill(false);
+    for &i in stopped {
+        if let Some(s) = sticks.get_mut(i as usize) {
+            *s = true;
+        }
+    }
+    // `hold_forces` lists the accepted holds in the order they were set (pinned vertices and
+    // invalid entries dropped), so match them by vertex.
+    let mut k = 0;
+    for &(v, f) in hold_forces {
+        while k < held.len() && held[k].vertex != v {
+            k += 1;
+        }
+        let Some(h) = held.get(k) else { break };
+        if !h.sticking {
+            continue;
+        }
+        let i = v as usize;
+        let skin_n = h.normal.normalize_or_zero();
+        let n = match normals.get(i).and_then(|c| c.try_normalize()) {
+            Some(c) if c.dot(skin_n) < 0.0 => -c,
+            Some(c) => c,
+            None => skin_n,
+        };
+        let f_n = f.dot(n);
+        let f_t = (f - f_n * n).length();
+        let normal = f_n.max(load.get(i).copied().unwrap_or(0.0));
+        if let Some(s) = sticks.get_mut(i) {
+            *s = f_t <= friction * normal;
+        }
     }
 }
 
