@@ -54,6 +54,7 @@ pub mod shell;
 pub mod simulate;
 pub mod skin_garment;
 pub mod slice;
+pub mod slip;
 pub mod stats;
 pub mod table1;
 

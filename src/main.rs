@@ -233,12 +233,22 @@ fn run_scene(
         rep.contact.max_pressure_kpa
     );
     match &rep.garment {
-        Some(g) => say!(
-            "  skin indentation {:.2} mm, bulge {:.2} mm, garment max strain {:.1} %",
-            1e3 * rep.skin.max_indentation_m,
-            1e3 * rep.skin.max_bulge_m,
-            100.0 * g.max_strain
-        ),
+        Some(g) => {
+            say!(
+                "  skin indentation {:.2} mm, bulge {:.2} mm, garment max strain {:.1} %",
+                1e3 * rep.skin.max_indentation_m,
+                1e3 * rep.skin.max_bulge_m,
+                100.0 * g.max_strain
+            );
+            if let Some(s) = &g.slip {
+                say!(
+                    "  garment slip over the body since t = {:.2} s: mean {:.1} mm, net {:.1} mm",
+                    s.from_t_s,
+                    1e3 * s.mean_m,
+                    1e3 * s.net_m
+                );
+            }
+        }
         None => say!(
             "  skin displacement from the skinned pose: in {:.2} mm, out {:.2} mm",
             1e3 * rep.skin.max_indentation_m,

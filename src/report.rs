@@ -168,6 +168,9 @@ pub struct GarmentReport {
     pub band_fit: Option<BandFit>,
     /// How a fitted OBJ shell was put on (`FittedObj` only).
     pub shell_fit: Option<ShellFit>,
+    /// How far the garment moved over the body from the end of its fit-in to the end of the
+    /// run (`None` if the run ended before the fit-in did).
+    pub slip: Option<crate::slip::Slip>,
 }
 
 /// The skin at the end, and the skin solver's effort over the run.

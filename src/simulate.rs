@@ -82,7 +82,23 @@ pub fn run(
         Some(_) => SkinAnchors::new(&cloth, &skin_bind, &skin_tris).context("in `garment`")?,
         None => SkinAnchors::default(),
     };
+    // the garment's slip over the body is measured from the end of its fit-in
+    let slip_from = cloth
+        .params()
+        .fit_in
+        .map_or(0, |f| (f.duration / scene.dt).ceil() as usize);
     let mut stepper = CoupledStepper::new(body, cloth, params, band, opts.no_skin)?;
+    let mut slip_start: Option<(f64, Vec<Option<DVec3>>)> = None;
+    let mut map_slip = |stepper: &mut CoupledStepper, k: usize| -> Result<()> {
+        let (sx, cx) = stepper.snapshot()?;
+        let skin_now: Vec<DVec3> = ids.iter().map(|&i| sx[i as usize]).collect();
+        let points = crate::slip::body_points(&cx, &skin_now, &skin_bind, &skin_tris)?;
+        slip_start = Some((k as f64 * scene.dt, points));
+        Ok(())
+    };
+    if slip_from == 0 {
+        map_slip(&mut stepper, 0)?;
+    }
     let mut landmarks = match &figure {
         Some(f) => LandmarkTracker::new(&scene.landmarks, &skin_bind, &ids, &|n| f.bone_index(n))?,
         None => LandmarkTracker::new(&[], &skin_bind, &ids, &|n| bail!("no rig for bone `{n}`"))?,
@@ -158,6 +174,9 @@ pub fn run(
         let st = stepper
             .step(scene.dt)
             .with_context(|| format!("at step {k} (t = {t_end:.3} s)"))?;
+        if k == slip_from {
+            map_slip(&mut stepper, k)?;
+        }
         if let (Some(o), Some(&(_, t))) = (
             out.filter(|_| !opts.no_pictures),
             picture_steps.iter().find(|p| p.0 == k),
@@ -290,6 +309,7 @@ pub fn run(
         shell_fit,
         max_sink_m: None,
         mean_sink_m: None,
+        slip: None,
     };
     // displacements are measured from the rest shape of the final pose
     let skin_rest: Vec<DVec3> = match figure.as_mut() {
@@ -300,6 +320,10 @@ pub fn run(
         None => skin_bind.clone(),
     };
     let skin_now = skin_surface(&skin, &skin.x);
+    if let Some((t, start)) = &slip_start {
+        let end = crate::slip::body_points(&cloth.x, &skin_now, &skin_bind, &skin_tris)?;
+        garment.slip = crate::slip::slip(*t, start, &end);
+    }
     let disp = normal_displacement(&skin_now, &skin_rest, &skin_tris);
     report.skin = skin_report(scene, &skin_now, &skin_rest, &skin_bind, &disp, &counters);
     if report.volume.total_change_rel.is_nan() {
