@@ -1,5 +1,6 @@
 //! The soft-tissue body of a scene: building it, and reading its skin surface.
 
+use crate::input::read_mesh;
 use crate::motion::{FigureMotion, bone_vertices, extend_weights, load_rig};
 use crate::scene::{BodyShape, Scene, SolverSpec};
 use anyhow::{Context, Result};
@@ -22,7 +23,17 @@ pub fn build_figure(scene: &Scene) -> Result<(SkinBody, Option<FigureMotion>)> {
             skeleton,
             muscle,
             skin,
-        } => MorphTargets::from_obj(skeleton, muscle, skin).context("in `body.shape`")?,
+        } => {
+            let t = MorphTargets {
+                skeleton: read_mesh(skeleton).context("in `body.shape`")?,
+                muscle: read_mesh(muscle).context("in `body.shape`")?,
+                skin: read_mesh(skin).context("in `body.shape`")?,
+                anchored: Vec::new(),
+            };
+            t.check_topology([skeleton, muscle, skin].map(|p| p.to_path_buf()))
+                .context("in `body.shape`")?;
+            t
+        }
     };
     let mut targets = targets;
     let mut rig = match &scene.body.rig {

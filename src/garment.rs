@@ -23,7 +23,8 @@ fn fitted_obj(
     subdivide: u32,
     fit_in_duration: f64,
 ) -> Result<(Garment, ShellFit)> {
-    let mut g = Garment::from_obj(path).context("in `garment.shape`")?;
+    let mesh = crate::input::read_mesh(path).context("in `garment.shape`")?;
+    let mut g = Garment::from_mesh(path.display().to_string(), mesh);
     g.placement = scene.garment()?.placement;
     let mut g = crate::shell::subdivide(g, subdivide)?;
     let (skin, tris) = rest_skin(body);
@@ -224,10 +225,12 @@ pub fn build_cloth_fitted(
         GarmentShape::Bra(s) => garments::bra(*s, res, pl),
         // An OBJ garment keeps its geometry; the placement centre is where size_factor and
         // fit-in scale it about (e.g. the waist centre of a skirt).
-        GarmentShape::Obj(p) => Garment::from_obj(p).map(|mut g| {
+        GarmentShape::Obj(p) => {
+            let mesh = crate::input::read_mesh(p).context("in `garment.shape`")?;
+            let mut g = Garment::from_mesh(p.display().to_string(), mesh);
             g.placement = pl;
-            g
-        }),
+            Ok(g)
+        }
         GarmentShape::FittedObj {
             path,
             tightness,

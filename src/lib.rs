@@ -44,6 +44,7 @@ pub mod bare;
 pub mod body;
 pub mod fit;
 pub mod garment;
+pub mod input;
 pub mod landmarks;
 pub mod motion;
 pub mod outputs;

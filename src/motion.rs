@@ -1,19 +1,17 @@
 //! The figure's motion: its rig, the skinning of the tissue layers, and the pose handed to
 //! the skin engine before each step.
 
+use crate::input::{InputKind, clip, read_text};
 use crate::scene::{MotionSource, MotionSpec};
 use anyhow::{Context, Result, bail};
 use glam::{DQuat, DVec3};
 use skin_sim::TissueMesh;
 use snug_rig::{
-    Bvh, Keyframes, Motion, Rig, RigidTransform, SkinWeights, SkinningMethod, skin_points,
-    skin_rotations,
+    Bvh, Keyframes, Motion, Rig, RigError, RigidTransform, SkinWeights, SkinningMethod,
+    skin_points, skin_rotations,
 };
 use std::collections::BinaryHeap;
 use std::path::Path;
-
-/// The largest keyframe file read, bytes.
-const MAX_KEYFRAME_BYTES: u64 = 16 << 20;
 
 /// The largest share of tets a pose's skinned rest shape may invert.
 pub const MAX_INVERTED_SHARE: f64 = 0.05;
@@ -52,28 +50,14 @@ pub struct FigureMotion {
 
 /// Reads a keyframe motion file.
 fn read_keyframes(path: &Path) -> Result<Keyframes> {
-    use std::io::Read;
-    let file = std::fs::File::open(path)
-        .with_context(|| format!("cannot read motion file {}", path.display()))?;
-    let mut text = String::new();
-    file.take(MAX_KEYFRAME_BYTES + 1)
-        .read_to_string(&mut text)
-        .with_context(|| format!("cannot read motion file {}", path.display()))?;
-    if text.len() as u64 > MAX_KEYFRAME_BYTES {
-        bail!(
-            "motion file {} is larger than {} MB; is it the right file?",
-            path.display(),
-            MAX_KEYFRAME_BYTES >> 20
-        );
-    }
-    let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
-    ron::Options::default().from_str(text).map_err(|e| {
+    let text = read_text(path, InputKind::Keyframes)?;
+    ron::Options::default().from_str(&text).map_err(|e| {
         anyhow::anyhow!(
             "{}:{}:{}: {} (a motion file holds `Keyframes(duration: .., tracks: [..])`; see docs/motions.md)",
             path.display(),
             e.span.start.line,
             e.span.start.col,
-            e.code
+            clip(&e.code.to_string())
         )
     })
 }
@@ -88,7 +72,9 @@ impl FigureMotion {
                 .with_context(|| format!("in motion file {}", p.display()))?,
             MotionSource::Keyframes(k) => k.bind(&rig.skeleton).context("in `motion.source`")?,
             MotionSource::Bvh { file, map } => {
-                Bvh::from_file(file)?
+                let text = read_text(file, InputKind::Bvh)?;
+                Bvh::parse(file, &text)
+                    .map_err(|e| anyhow::anyhow!("{}", clip(&e.to_string())))?
                     .retarget(&rig.skeleton, map)
                     .with_context(|| format!("mapping BVH file {} onto the rig", file.display()))?
             }
@@ -250,7 +236,13 @@ impl FigureMotion {
 
 /// The figure's rig, checked against its skin surface.
 pub fn load_rig(path: &Path, skin_vertices: usize) -> Result<Rig> {
-    let rig = Rig::from_json_file(path)?;
+    let text = read_text(path, InputKind::Rig)?;
+    let rig = Rig::from_json_str(&text).map_err(|e| match e {
+        RigError::Parse { message, .. } => {
+            anyhow::anyhow!("{}: not a rig file: {}", path.display(), clip(&message))
+        }
+        other => other.into(),
+    })?;
     rig.weights
         .check_vertex_count(skin_vertices)
         .with_context(|| format!("rig {}", path.display()))?;

@@ -505,13 +505,14 @@ impl Scene {
 
     /// Reads and parses a scene; errors name the file, line and column.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read scene file {}", path.display()))?;
+        let text = crate::input::read_text(path, crate::input::InputKind::Scene)?;
         Self::parse(&text, path)
     }
 
-    /// Parses scene text (`path` for messages and relative paths).
+    /// Parses scene text (`path` for messages and relative paths); a byte-order mark at its
+    /// start is skipped.
     pub fn parse(text: &str, path: &Path) -> Result<Self> {
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let opts = ron::Options::default();
         let mut scene: Scene = opts.from_str(text).map_err(|e| {
             anyhow::anyhow!(
@@ -519,7 +520,7 @@ impl Scene {
                 path.display(),
                 e.span.start.line,
                 e.span.start.col,
-                e.code
+                crate::input::clip(&e.code.to_string())
             )
         })?;
         let base = path.parent().unwrap_or(Path::new("."));

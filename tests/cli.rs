@@ -363,3 +363,94 @@ fn table1_repeats_and_filters_scenes() {
     let _ = std::fs::remove_dir_all(&elsewhere);
     let _ = std::fs::remove_file(&md);
 }
+
+/// The bracelet on a third of the arm (3,840 tets), named `name`: a run of a few steps takes
+/// a fraction of a second.
+fn small_scene(name: &str, steps: usize) -> String {
+    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/bracelet.ron"))
+        .expect("scene")
+        .replace("name: \"bracelet\"", &format!("name: {name:?}"))
+        .replace("length: 0.30", "length: 0.10")
+        .replace("segments_along: 40", "segments_along: 10")
+        .replace("steps: 180", &format!("steps: {steps}"))
+        .replace("output_every: 15", "output_every: 2")
+}
+
+/// Runs `snug check PATH` with at most 2 GB of address space, so that code reading an endless
+/// file whole fails instead of taking the machine's memory.
+#[cfg(unix)]
+fn check_bounded(path: &Path) -> std::process::Output {
+    Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 2000000 && exec \"$0\" check \"$1\"")
+        .arg(env!("CARGO_BIN_EXE_snug"))
+        .arg(path)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("run snug")
+}
+
+/// A scene path naming a device or a 5 MB file of junk, and a scene whose mesh is junk or a
+/// device, are refused with the file, its kind and the limit named and at most a line of the
+/// input quoted.
+#[cfg(unix)]
+#[test]
+fn huge_and_endless_inputs_are_refused() {
+    let d = tmp("bounded");
+    std::fs::create_dir_all(&d).expect("dir");
+    let short = |o: &std::process::Output| {
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(!o.status.success() && !err.contains("panicked"), "{err}");
+        assert!(err.len() < 600 && err.lines().count() == 1, "{err}");
+        err
+    };
+    let err = short(&check_bounded(Path::new("/dev/zero")));
+    assert!(
+        err.contains("/dev/zero") && err.contains("scene file") && err.contains("4 MiB"),
+        "{err}"
+    );
+    let junk = d.join("junk.ron");
+    std::fs::write(&junk, format!("Scene(name: \"x\", {}", "a".repeat(5 << 20))).expect("write");
+    let err = short(&check_bounded(&junk));
+    assert!(err.contains("junk.ron") && err.contains("4 MiB"), "{err}");
+    // under the limit, the parser's message quotes at most a short line of the input
+    std::fs::write(&junk, format!("Scene(name: \"x\", {}", "a".repeat(3 << 20))).expect("write");
+    let err = short(&check_bounded(&junk));
+    assert!(err.contains("junk.ron:1:"), "{err}");
+    // meshes: a device and a file of junk bytes referenced by the scene
+    let base = small_scene("junk mesh", 2);
+    let start = base.find("shape: Tube(").expect("tube");
+    let end = base[start..].find(")),").expect("end") + start + 3;
+    let obj = d.join("junk.obj");
+    std::fs::write(
+        &obj,
+        (0..1u32 << 20)
+            .map(|i| (i.wrapping_mul(7919) % 251) as u8)
+            .collect::<Vec<u8>>(),
+    )
+    .expect("write");
+    for (mesh, what) in [("/dev/zero", "device"), ("junk.obj", "not UTF-8")] {
+        let mh =
+            format!("shape: MorphTargets(skeleton: {mesh:?}, muscle: {mesh:?}, skin: {mesh:?}),");
+        let scene = d.join("mesh.ron");
+        std::fs::write(&scene, format!("{}{}{}", &base[..start], mh, &base[end..])).expect("write");
+        let err = short(&check_bounded(&scene));
+        assert!(
+            err.contains(mesh) && err.contains("OBJ mesh") && err.contains(what),
+            "{err}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// A UTF-8 byte-order mark at the top of a scene is accepted.
+#[test]
+fn a_scene_with_a_byte_order_mark_is_read() {
+    let d = tmp("bom");
+    std::fs::create_dir_all(&d).expect("dir");
+    let f = d.join("bom.ron");
+    std::fs::write(&f, format!("\u{feff}{}", small_scene("bom", 2))).expect("write");
+    let o = snug().arg("check").arg(&f).output().expect("run snug");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let _ = std::fs::remove_dir_all(&d);
+}
