@@ -4,8 +4,9 @@
 
 use crate::body::{build_figure, skin_surface};
 use crate::landmarks::LandmarkTracker;
+use crate::output_dir::write_atomic;
 use crate::outputs::{Frames, OutputSet, Snapshot, free_skin_vertices, write_snapshot};
-use crate::report::{Report, StepSample};
+use crate::report::{Report, RunStatus, StepSample};
 use crate::scene::Scene;
 use crate::simulate::{
     RunOptions, SkinCounters, normal_displacement, progress_bar, skin_report, volume_report,
@@ -51,8 +52,7 @@ pub fn run_bare(
     })?;
     let watched = landmarks.tissue_vertices();
     if let Some(o) = out {
-        std::fs::create_dir_all(o.join("frames"))
-            .with_context(|| format!("cannot create {}", o.display()))?;
+        crate::output_dir::prepare(o)?;
     }
     let bar = progress_bar(opts.quiet, steps, &scene.name);
     let mut report = Report {
@@ -69,12 +69,9 @@ pub fn run_bare(
     let write_frame = |k: usize, x: &[DVec3], frames: &mut Frames| -> Result<()> {
         let s: Vec<DVec3> = ids.iter().map(|&i| x[i as usize]).collect();
         if let Some(o) = out {
-            snug_output::write_obj(
-                o.join(format!("frames/skin_{k:05}.obj")),
-                &s,
-                &skin_tris,
-                None,
-            )?;
+            write_atomic(&o.join(format!("frames/skin_{k:05}.obj")), |w| {
+                snug_output::write_obj_to(w, &s, &skin_tris, None)
+            })?;
         }
         frames.skin.push(s);
         frames.times.push(k as f64 * scene.dt);
@@ -89,6 +86,7 @@ pub fn run_bare(
     for k in 1..=steps {
         if stop.load(Ordering::Relaxed) {
             report.interrupted = true;
+            report.status = RunStatus::Interrupted;
             break;
         }
         let t_end = k as f64 * scene.dt;

@@ -6,7 +6,10 @@
 //! `coupling` crate's DPH and impulse exchange ([`simulate`]), and returns what the run measured
 //! as a typed [`Report`] ([`report`]); given an output directory it also writes `report.json`,
 //! OBJ frames, `tissue.vtu`, PNG maps and `animation.glb` ([`outputs`]). The `snug` binary is a
-//! thin command line over this library, and [`table1`] is its Table 1 analogue.
+//! thin command line over this library, and [`table1`] is its Table 1 analogue. Every input
+//! file is read through [`input`] (a size limit per kind of file) and every output is written
+//! through [`output_dir`] (safe folder names, atomic writes, no symlink followed); the limits
+//! are listed in `docs/limits.md`.
 //!
 //! It is not an engine: the tissue model lives in `skin-sim`, the cloth in `cloth-sim`, their
 //! contact in `coupling`; embed those crates directly to simulate without scenes.
@@ -47,6 +50,7 @@ pub mod garment;
 pub mod input;
 pub mod landmarks;
 pub mod motion;
+pub mod output_dir;
 pub mod outputs;
 pub mod report;
 pub mod scene;

@@ -19,6 +19,7 @@ macro_rules! say_raw {
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
+use std::io::Write as _;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -188,7 +189,7 @@ fn real_main() -> Result<()> {
             )?;
             say_raw!("{md}");
             if let Some(m) = markdown {
-                std::fs::write(m, &md)?;
+                snug::output_dir::write_atomic(&m, |w| w.write_all(md.as_bytes()))?;
             }
             Ok(())
         }
@@ -204,7 +205,8 @@ fn run_scene(
     stop: Arc<AtomicBool>,
 ) -> Result<()> {
     let s = Scene::load(&path)?;
-    let out = out.unwrap_or_else(|| PathBuf::from("out").join(&s.name));
+    let out =
+        out.unwrap_or_else(|| PathBuf::from("out").join(snug::output_dir::safe_name(&s.name)));
     let opts = RunOptions {
         steps,
         no_skin,

@@ -1,10 +1,11 @@
 //! What a run writes: `report.json`, `tissue.vtu`, the PNG maps (garment, displacement,
 //! pressure, strain, tissue slice, rigid-body comparison) and `animation.glb`.
 
+use crate::output_dir::write_atomic;
 use crate::report::Report;
 use crate::scene::{CameraSpec, Scene};
 use crate::stats::percentile;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use cloth_sim::Cloth;
 use glam::DVec3;
 use skin_sim::SkinBody;
@@ -29,8 +30,8 @@ fn save_picture(
     if let Some(legend) = legend {
         image = image.with_legend(legend);
     }
-    image.with_title(title).save_png(path)?;
-    Ok(())
+    let image = image.with_title(title);
+    write_atomic(path.as_ref(), |w| image.write_png(w))
 }
 
 /// `x` with two significant digits (at least the units digit): 0.77, 3.4, 19, 266.
@@ -304,9 +305,7 @@ impl OutputSet<'_> {
             no_pictures,
             rigid,
         } = self;
-        let json = serde_json::to_string_pretty(report)?;
-        std::fs::write(o.join("report.json"), json)
-            .with_context(|| format!("cannot write {}", o.join("report.json").display()))?;
+        report.write_json(&o.join("report.json"))?;
         // tissue VTU: per-tet volume ratio, per-vertex displacement
         let ratios = skin.tet_volume_ratios();
         let dispv: Vec<DVec3> = skin
@@ -315,19 +314,21 @@ impl OutputSet<'_> {
             .zip(&skin.mesh.positions)
             .map(|(a, b)| *a - *b)
             .collect();
-        VtuWriter::new(&skin.x, &skin.mesh.tets)
-            .cell_scalar("volume_ratio", &ratios)
-            .cell_scalar(
-                "layer",
-                &skin
-                    .mesh
-                    .tet_layer
-                    .iter()
-                    .map(|&l| l as f64)
-                    .collect::<Vec<_>>(),
-            )
-            .point_vector("displacement", &dispv)
-            .write(o.join("tissue.vtu"))?;
+        write_atomic(&o.join("tissue.vtu"), |w| {
+            VtuWriter::new(&skin.x, &skin.mesh.tets)
+                .cell_scalar("volume_ratio", &ratios)
+                .cell_scalar(
+                    "layer",
+                    &skin
+                        .mesh
+                        .tet_layer
+                        .iter()
+                        .map(|&l| l as f64)
+                        .collect::<Vec<_>>(),
+                )
+                .point_vector("displacement", &dispv)
+                .write_to(&mut *w)
+        })?;
         if no_pictures {
             return Ok(());
         }
@@ -376,15 +377,15 @@ impl OutputSet<'_> {
         )?;
         let Some(cloth) = cloth else {
             // a bare figure: no contact, no garment; the animation is the body alone
-            GlbAnimation::new(&frames.times)
+            let glb = GlbAnimation::new(&frames.times)
                 .mesh(GlbMesh {
                     name: "skin",
                     triangles: skin_tris,
                     frames: &frames.skin,
                     colour: Some([0.85, 0.55, 0.42, 1.0]),
                 })
-                .max_frames(60)
-                .write(o.join("animation.glb"))?;
+                .max_frames(60);
+            write_atomic(&o.join("animation.glb"), |w| glb.write_to(w))?;
             return Ok(());
         };
         // 3. pressure map
@@ -439,7 +440,9 @@ impl OutputSet<'_> {
             skin_rest,
         }) = rigid
         {
-            snug_output::write_obj(o.join("garment_rigid.obj"), rigid_x, &cloth.triangles, None)?;
+            write_atomic(&o.join("garment_rigid.obj"), |w| {
+                snug_output::write_obj_to(w, rigid_x, &cloth.triangles, None)
+            })?;
             save_picture(
                 &view,
                 vec![
@@ -476,7 +479,7 @@ impl OutputSet<'_> {
             )?;
         }
         // 6. animation
-        GlbAnimation::new(&frames.times)
+        let glb = GlbAnimation::new(&frames.times)
             .mesh(GlbMesh {
                 name: "skin",
                 triangles: skin_tris,
@@ -489,9 +492,8 @@ impl OutputSet<'_> {
                 frames: &frames.cloth,
                 colour: Some([0.05, 0.15, 0.6, 1.0]),
             })
-            .max_frames(60)
-            .write(o.join("animation.glb"))?;
-        Ok(())
+            .max_frames(60);
+        write_atomic(&o.join("animation.glb"), |w| glb.write_to(w))
     }
 }
 

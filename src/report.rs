@@ -46,6 +46,9 @@ pub struct Report {
     pub rigid_skin: bool,
     /// The run was stopped early; the figures hold the state at `steps`.
     pub interrupted: bool,
+    /// How the run ended: `"complete"`, `"interrupted"` (as `interrupted`) or
+    /// `"failed: <reason>"` (then the report holds only `scene`, `dt` and this).
+    pub status: RunStatus,
     /// What the layer repair of the tissue mesh changed.
     pub repair: Option<skin_sim::layers::RepairReport>,
     /// The same garment on the rigid body (`compare_rigid` scenes).
@@ -53,6 +56,51 @@ pub struct Report {
     /// Final garment positions (not serialised).
     #[serde(skip)]
     pub final_cloth_x: Vec<DVec3>,
+}
+
+impl Report {
+    /// Writes the report as pretty JSON to `path` ([`crate::output_dir::write_atomic`]).
+    ///
+    /// # Errors
+    /// The file cannot be written.
+    pub fn write_json(&self, path: &std::path::Path) -> anyhow::Result<()> {
+        crate::output_dir::write_atomic(path, |w| serde_json::to_writer_pretty(w, self))
+    }
+
+    /// The report of a run of `scene` that failed with `error`: the scene's name and time step
+    /// and the status, every figure zero.
+    #[must_use]
+    pub fn failed(scene: &crate::Scene, error: &anyhow::Error) -> Self {
+        Self {
+            scene: scene.name.clone(),
+            dt: scene.dt,
+            status: RunStatus::Failed(format!("{error:#}").replace('\n', " ")),
+            ..Self::default()
+        }
+    }
+}
+
+/// How a run ended (`report.json`'s `status`: `"complete"`, `"interrupted"`, `"failed: …"`).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum RunStatus {
+    /// Every step ran and every output was written.
+    #[default]
+    Complete,
+    /// A signal (Ctrl-C, SIGTERM) or the caller's stop flag ended the run early; the outputs
+    /// hold the state at the last step run.
+    Interrupted,
+    /// The run stopped with this error; the frames written before it are kept.
+    Failed(String),
+}
+
+impl Serialize for RunStatus {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Self::Complete => s.serialize_str("complete"),
+            Self::Interrupted => s.serialize_str("interrupted"),
+            Self::Failed(reason) => s.serialize_str(&format!("failed: {reason}")),
+        }
+    }
 }
 
 /// The garment on the rigid body beside the soft-tissue run (paper Fig. 5a/6a vs 5b/6b).

@@ -6,8 +6,11 @@ use crate::body::{build_figure, skin_surface};
 use crate::garment::build_cloth_fitted;
 use crate::landmarks::LandmarkTracker;
 use crate::motion::FigureMotion;
+use crate::output_dir::write_atomic;
 use crate::outputs::{Frames, OutputSet, RigidComparison, Snapshot, write_snapshot};
-use crate::report::{GarmentReport, Report, RigidBaseline, SkinReport, StepSample, VolumeReport};
+use crate::report::{
+    GarmentReport, Report, RigidBaseline, RunStatus, SkinReport, StepSample, VolumeReport,
+};
 use crate::scene::Scene;
 use crate::stats::percentile;
 use anyhow::{Context, Result, bail};
@@ -36,6 +39,10 @@ pub struct RunOptions {
 /// OBJ frames, `tissue.vtu`, the PNG maps and `animation.glb` there. Setting `stop` ends the
 /// run early with the state so far (`Report::interrupted`).
 ///
+/// The folder `out` is first cleared of an earlier run's outputs
+/// ([`crate::output_dir::prepare`]); a run that fails writes a `report.json` whose status
+/// says so ([`Report::failed`]) and keeps the frames written before the failure.
+///
 /// # Errors
 /// A scene whose body or garment cannot be built, a step that fails, a simulation that blew
 /// up (NaN volume), or an output that cannot be written.
@@ -45,9 +52,28 @@ pub fn run(
     opts: &RunOptions,
     stop: Arc<AtomicBool>,
 ) -> Result<Report> {
-    if scene.garment.is_none() {
-        return crate::bare::run_bare(scene, out, opts, stop);
+    if let Some(o) = out {
+        crate::output_dir::prepare(o)?;
     }
+    let ran = if scene.garment.is_none() {
+        crate::bare::run_bare(scene, out, opts, stop)
+    } else {
+        run_coupled(scene, out, opts, stop)
+    };
+    if let (Err(e), Some(o)) = (&ran, out) {
+        // the run's own error is the one to report; the failed report is written if it can be
+        let _ = Report::failed(scene, e).write_json(&o.join("report.json"));
+    }
+    ran
+}
+
+/// [`run`] of a scene with a garment.
+fn run_coupled(
+    scene: &Scene,
+    out: Option<&Path>,
+    opts: &RunOptions,
+    stop: Arc<AtomicBool>,
+) -> Result<Report> {
     let (body, mut figure) = build_figure(scene)?;
     let (cloth, band_fit, shell_fit) = build_cloth_fitted(scene, &body)?;
     let fabric = scene.fabric()?;
@@ -89,10 +115,6 @@ pub fn run(
     if !landmarks.is_empty() {
         stepper.watch(landmarks.tissue_vertices())?;
     }
-    if let Some(o) = out {
-        std::fs::create_dir_all(o.join("frames"))
-            .with_context(|| format!("cannot create {}", o.display()))?;
-    }
     let bar = progress_bar(opts.quiet, steps, &scene.name);
     let mut report = Report {
         scene: scene.name.clone(),
@@ -116,18 +138,12 @@ pub fn run(
         let (sx, cx) = stepper.snapshot()?;
         let s: Vec<DVec3> = ids.iter().map(|&i| sx[i as usize]).collect();
         if let Some(o) = out {
-            snug_output::write_obj(
-                o.join(format!("frames/skin_{k:05}.obj")),
-                &s,
-                &skin_tris,
-                None,
-            )?;
-            snug_output::write_obj(
-                o.join(format!("frames/garment_{k:05}.obj")),
-                &cx,
-                &cloth_tris,
-                None,
-            )?;
+            write_atomic(&o.join(format!("frames/skin_{k:05}.obj")), |w| {
+                snug_output::write_obj_to(w, &s, &skin_tris, None)
+            })?;
+            write_atomic(&o.join(format!("frames/garment_{k:05}.obj")), |w| {
+                snug_output::write_obj_to(w, &cx, &cloth_tris, None)
+            })?;
         }
         frames.skin.push(s);
         frames.cloth.push(cx);
@@ -141,6 +157,7 @@ pub fn run(
     for k in 1..=steps {
         if stop.load(Ordering::Relaxed) {
             report.interrupted = true;
+            report.status = RunStatus::Interrupted;
             break;
         }
         let t_end = k as f64 * scene.dt;
@@ -332,6 +349,10 @@ pub fn run(
             stop.clone(),
         )
         .context("the rigid-body comparison run (compare_rigid)")?;
+        if r.interrupted {
+            report.interrupted = true;
+            report.status = RunStatus::Interrupted;
+        }
         let sink_soft = garment_sink(&cloth.x, &skin_rest, &skin_tris, thickness)?;
         let sink_rigid = garment_sink(&r.final_cloth_x, &skin_rest, &skin_tris, thickness)?;
         let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;

@@ -128,7 +128,8 @@ pub fn write_slice(
             ink,
         );
     }
-    img.with_title(title).save_png(path)?;
+    let img = img.with_title(title);
+    crate::output_dir::write_atomic(path, |w| img.write_png(w))?;
     Ok(polys.len())
 }
 

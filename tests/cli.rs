@@ -376,6 +376,173 @@ fn small_scene(name: &str, steps: usize) -> String {
         .replace("output_every: 15", "output_every: 2")
 }
 
+/// The files in `dir` and below, relative to it.
+fn files_under(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let p = e.path();
+            if p.is_dir() && !p.is_symlink() {
+                todo.push(p);
+            } else if let Ok(rel) = p.strip_prefix(dir) {
+                out.push(rel.to_path_buf());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// A scene `name` with `..`, a `/`, an absolute path, control characters or nothing writes
+/// into one plain folder under `out/`, and nothing else.
+#[test]
+fn hostile_scene_names_stay_inside_out() {
+    let d = tmp("names");
+    let cwd = d.join("a/b");
+    std::fs::create_dir_all(&cwd).expect("dir");
+    let victim = d.join("victim");
+    let names = [
+        "../../escaped".to_string(),
+        victim.display().to_string(),
+        String::new(),
+        "..".into(),
+        ".".into(),
+        "x\u{1}y\u{0}z".into(),
+    ];
+    for name in &names {
+        let scene = d.join("s.ron");
+        std::fs::write(&scene, small_scene(name, 2)).expect("write");
+        let o = snug()
+            .current_dir(&cwd)
+            .args(["run", "--quiet"])
+            .arg(&scene)
+            .output()
+            .expect("run snug");
+        assert!(
+            o.status.success(),
+            "{name:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    // everything under a/b/out/<one folder per name>, nothing beside it
+    let outside: Vec<PathBuf> = files_under(&d)
+        .into_iter()
+        .filter(|p| !p.starts_with("a/b/out") && p != Path::new("s.ron"))
+        .collect();
+    assert!(outside.is_empty(), "written outside out/: {outside:?}");
+    let folders: Vec<String> = std::fs::read_dir(cwd.join("out"))
+        .expect("out/")
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(folders.len(), names.len(), "{folders:?}");
+    for f in &folders {
+        assert!(
+            !f.starts_with('.')
+                && f.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c)),
+            "{f:?}"
+        );
+        assert!(cwd.join("out").join(f).join("report.json").is_file(), "{f}");
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// Symlinks in the output folder (`report.json` to a file elsewhere, `frames` to a folder
+/// elsewhere) are replaced, never written through.
+#[cfg(unix)]
+#[test]
+fn symlinks_in_the_output_folder_are_not_followed() {
+    let d = tmp("symlinks");
+    let (out, elsewhere) = (d.join("out"), d.join("elsewhere"));
+    std::fs::create_dir_all(&out).expect("dir");
+    std::fs::create_dir_all(&elsewhere).expect("dir");
+    std::fs::write(elsewhere.join("precious.txt"), "keep").expect("write");
+    std::os::unix::fs::symlink(elsewhere.join("precious.txt"), out.join("report.json"))
+        .expect("link");
+    std::os::unix::fs::symlink(elsewhere.join("precious.txt"), out.join("tissue.vtu"))
+        .expect("link");
+    std::os::unix::fs::symlink(&elsewhere, out.join("frames")).expect("link");
+    let scene = d.join("s.ron");
+    std::fs::write(&scene, small_scene("links", 2)).expect("write");
+    let o = snug()
+        .args(["run", "--quiet"])
+        .arg(&scene)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("run snug");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        std::fs::read_to_string(elsewhere.join("precious.txt"))
+            .ok()
+            .as_deref(),
+        Some("keep")
+    );
+    assert_eq!(files_under(&elsewhere), vec![PathBuf::from("precious.txt")]);
+    for f in ["report.json", "tissue.vtu", "frames"] {
+        assert!(!out.join(f).is_symlink(), "{f} is still a symlink");
+    }
+    assert!(out.join("frames/skin_00002.obj").is_file());
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// A run that fails in a folder that held an earlier run does not leave that run's report or
+/// pictures: its `report.json` says it failed, and the frames before the failure are kept.
+#[test]
+fn a_failed_run_does_not_present_the_earlier_report() {
+    let d = tmp("stale");
+    let out = d.join("out");
+    let scene = d.join("s.ron");
+    std::fs::create_dir_all(&d).expect("dir");
+    std::fs::write(&scene, small_scene("stale", 8)).expect("write");
+    let run = || {
+        snug()
+            .args(["run", "--quiet"])
+            .arg(&scene)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .expect("run snug")
+    };
+    let o = run();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = || -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report"))
+            .expect("json")
+    };
+    assert_eq!(report()["status"], "complete");
+    assert!(out.join("garment.png").is_file() && out.join("frames/skin_00008.obj").is_file());
+    // the second run fails at its third frame: a folder stands where it goes
+    std::fs::remove_file(out.join("frames/skin_00004.obj")).expect("frame 4");
+    std::fs::create_dir_all(out.join("frames/skin_00004.obj")).expect("dir");
+    let o = run();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("skin_00004.obj"),
+        "{err}"
+    );
+    let rep = report();
+    let status = rep["status"].as_str().unwrap_or("");
+    assert!(
+        status.starts_with("failed: ") && status.contains("skin_00004.obj"),
+        "{rep}"
+    );
+    assert_eq!(rep["steps"], 0, "{rep}");
+    for f in [
+        "garment.png",
+        "tissue.vtu",
+        "animation.glb",
+        "frames/skin_00006.obj",
+        "frames/skin_00008.obj",
+    ] {
+        assert!(!out.join(f).exists(), "{f} of the earlier run is left");
+    }
+    assert!(out.join("frames/skin_00002.obj").is_file());
+    let _ = std::fs::remove_dir_all(&d);
+}
+
 /// Runs `snug check PATH` with at most 2 GB of address space, so that code reading an endless
 /// file whole fails instead of taking the machine's memory.
 #[cfg(unix)]
