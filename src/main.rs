@@ -76,9 +76,12 @@ enum Command {
     },
 }
 
+/// The exit code of a run that a signal stopped (128 + SIGINT, the shells' convention).
+const INTERRUPTED: u8 = 130;
+
 fn main() -> std::process::ExitCode {
     match real_main() {
-        Ok(()) => std::process::ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
             std::process::ExitCode::FAILURE
@@ -86,12 +89,18 @@ fn main() -> std::process::ExitCode {
     }
 }
 
-fn real_main() -> Result<()> {
+fn real_main() -> Result<std::process::ExitCode> {
     let cli = Cli::parse();
     let stop = Arc::new(AtomicBool::new(false));
     {
+        // The first SIGINT or SIGTERM stops the run at its next step, which then writes its
+        // outputs; a second one ends the process at once.
         let s = stop.clone();
-        let _ = ctrlc::set_handler(move || s.store(true, Ordering::Relaxed));
+        let _ = ctrlc::set_handler(move || {
+            if s.swap(true, Ordering::Relaxed) {
+                std::process::exit(i32::from(INTERRUPTED));
+            }
+        });
     }
     match cli.command {
         None => run_scene(
@@ -171,7 +180,7 @@ fn real_main() -> Result<()> {
             if body.mesh.repair.changed_anything() {
                 say!("layer repair: {:?}", body.mesh.repair);
             }
-            Ok(())
+            Ok(std::process::ExitCode::SUCCESS)
         }
         Some(Command::Table1 {
             markdown,
@@ -191,7 +200,7 @@ fn real_main() -> Result<()> {
             if let Some(m) = markdown {
                 snug::output_dir::write_atomic(&m, |w| w.write_all(md.as_bytes()))?;
             }
-            Ok(())
+            Ok(std::process::ExitCode::SUCCESS)
         }
     }
 }
@@ -203,7 +212,7 @@ fn run_scene(
     no_skin: bool,
     quiet: bool,
     stop: Arc<AtomicBool>,
-) -> Result<()> {
+) -> Result<std::process::ExitCode> {
     let s = Scene::load(&path)?;
     let out =
         out.unwrap_or_else(|| PathBuf::from("out").join(snug::output_dir::safe_name(&s.name)));
@@ -260,12 +269,13 @@ fn run_scene(
             );
         }
     }
+    say!("  wrote {}", out.display());
     if rep.interrupted {
-        say!(
-            "  interrupted: the outputs hold the state at step {}",
+        eprintln!(
+            "interrupted: the outputs hold the state at step {}",
             rep.steps
         );
+        return Ok(std::process::ExitCode::from(INTERRUPTED));
     }
-    say!("  wrote {}", out.display());
-    Ok(())
+    Ok(std::process::ExitCode::SUCCESS)
 }

@@ -621,3 +621,70 @@ fn a_scene_with_a_byte_order_mark_is_read() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// SIGTERM during `snug run` stops it at the next step: exit code 130, the frames so far and a
+/// report marked interrupted, no temporary file left.
+#[cfg(unix)]
+#[test]
+fn sigterm_stops_a_run_with_its_outputs_written() {
+    let d = tmp("sigterm");
+    let out = d.join("out");
+    let scene = d.join("s.ron");
+    std::fs::create_dir_all(&d).expect("dir");
+    std::fs::write(&scene, small_scene("long", 1_000_000)).expect("write");
+    let mut child = snug()
+        .args(["run", "--quiet"])
+        .arg(&scene)
+        .arg("--out")
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run snug");
+    // stepping once the frame of step 2 is there
+    let started = std::time::Instant::now();
+    while !out.join("frames/skin_00002.obj").exists() {
+        assert!(
+            started.elapsed().as_secs() < 120,
+            "the run did not start stepping"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let st = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(st.success());
+    let stopped = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait") {
+            break s;
+        }
+        if stopped.elapsed().as_secs() > 120 {
+            let _ = child.kill();
+            panic!("snug did not stop on SIGTERM");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        use std::io::Read as _;
+        let _ = e.read_to_string(&mut err);
+    }
+    assert_eq!(status.code(), Some(130), "{status:?}: {err}");
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report"))
+            .expect("json");
+    assert_eq!(rep["status"], "interrupted", "{rep}");
+    assert_eq!(rep["interrupted"], true);
+    let steps = rep["steps"].as_u64().expect("steps");
+    assert!((2..1_000_000).contains(&steps), "{steps}");
+    assert!(out.join(format!("frames/skin_{steps:05}.obj")).is_file());
+    assert!(out.join("garment.png").is_file() && out.join("animation.glb").is_file());
+    let temporary: Vec<PathBuf> = files_under(&out)
+        .into_iter()
+        .filter(|p| p.to_string_lossy().contains(".tmp-"))
+        .collect();
+    assert!(temporary.is_empty(), "{temporary:?}");
+    let _ = std::fs::remove_dir_all(&d);
+}
