@@ -363,3 +363,328 @@ fn table1_repeats_and_filters_scenes() {
     let _ = std::fs::remove_dir_all(&elsewhere);
     let _ = std::fs::remove_file(&md);
 }
+
+/// The bracelet on a third of the arm (3,840 tets), named `name`: a run of a few steps takes
+/// a fraction of a second.
+fn small_scene(name: &str, steps: usize) -> String {
+    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/bracelet.ron"))
+        .expect("scene")
+        .replace("name: \"bracelet\"", &format!("name: {name:?}"))
+        .replace("length: 0.30", "length: 0.10")
+        .replace("segments_along: 40", "segments_along: 10")
+        .replace("steps: 180", &format!("steps: {steps}"))
+        .replace("output_every: 15", "output_every: 2")
+}
+
+/// The files in `dir` and below, relative to it.
+fn files_under(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let p = e.path();
+            if p.is_dir() && !p.is_symlink() {
+                todo.push(p);
+            } else if let Ok(rel) = p.strip_prefix(dir) {
+                out.push(rel.to_path_buf());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// A scene `name` with `..`, a `/`, an absolute path, control characters or nothing writes
+/// into one plain folder under `out/`, and nothing else.
+#[test]
+fn hostile_scene_names_stay_inside_out() {
+    let d = tmp("names");
+    let cwd = d.join("a/b");
+    std::fs::create_dir_all(&cwd).expect("dir");
+    let victim = d.join("victim");
+    let names = [
+        "../../escaped".to_string(),
+        victim.display().to_string(),
+        String::new(),
+        "..".into(),
+        ".".into(),
+        "x\u{1}y\u{0}z".into(),
+    ];
+    for name in &names {
+        let scene = d.join("s.ron");
+        std::fs::write(&scene, small_scene(name, 2)).expect("write");
+        let o = snug()
+            .current_dir(&cwd)
+            .args(["run", "--quiet"])
+            .arg(&scene)
+            .output()
+            .expect("run snug");
+        assert!(
+            o.status.success(),
+            "{name:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    // everything under a/b/out/<one folder per name>, nothing beside it
+    let outside: Vec<PathBuf> = files_under(&d)
+        .into_iter()
+        .filter(|p| !p.starts_with("a/b/out") && p != Path::new("s.ron"))
+        .collect();
+    assert!(outside.is_empty(), "written outside out/: {outside:?}");
+    let folders: Vec<String> = std::fs::read_dir(cwd.join("out"))
+        .expect("out/")
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(folders.len(), names.len(), "{folders:?}");
+    for f in &folders {
+        assert!(
+            !f.starts_with('.')
+                && f.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c)),
+            "{f:?}"
+        );
+        assert!(cwd.join("out").join(f).join("report.json").is_file(), "{f}");
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// Symlinks in the output folder (`report.json` to a file elsewhere, `frames` to a folder
+/// elsewhere) are replaced, never written through.
+#[cfg(unix)]
+#[test]
+fn symlinks_in_the_output_folder_are_not_followed() {
+    let d = tmp("symlinks");
+    let (out, elsewhere) = (d.join("out"), d.join("elsewhere"));
+    std::fs::create_dir_all(&out).expect("dir");
+    std::fs::create_dir_all(&elsewhere).expect("dir");
+    std::fs::write(elsewhere.join("precious.txt"), "keep").expect("write");
+    std::os::unix::fs::symlink(elsewhere.join("precious.txt"), out.join("report.json"))
+        .expect("link");
+    std::os::unix::fs::symlink(elsewhere.join("precious.txt"), out.join("tissue.vtu"))
+        .expect("link");
+    std::os::unix::fs::symlink(&elsewhere, out.join("frames")).expect("link");
+    let scene = d.join("s.ron");
+    std::fs::write(&scene, small_scene("links", 2)).expect("write");
+    let o = snug()
+        .args(["run", "--quiet"])
+        .arg(&scene)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("run snug");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        std::fs::read_to_string(elsewhere.join("precious.txt"))
+            .ok()
+            .as_deref(),
+        Some("keep")
+    );
+    assert_eq!(files_under(&elsewhere), vec![PathBuf::from("precious.txt")]);
+    for f in ["report.json", "tissue.vtu", "frames"] {
+        assert!(!out.join(f).is_symlink(), "{f} is still a symlink");
+    }
+    assert!(out.join("frames/skin_00002.obj").is_file());
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// A run that fails in a folder that held an earlier run does not leave that run's report or
+/// pictures: its `report.json` says it failed, and the frames before the failure are kept.
+#[test]
+fn a_failed_run_does_not_present_the_earlier_report() {
+    let d = tmp("stale");
+    let out = d.join("out");
+    let scene = d.join("s.ron");
+    std::fs::create_dir_all(&d).expect("dir");
+    std::fs::write(&scene, small_scene("stale", 8)).expect("write");
+    let run = || {
+        snug()
+            .args(["run", "--quiet"])
+            .arg(&scene)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .expect("run snug")
+    };
+    let o = run();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = || -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report"))
+            .expect("json")
+    };
+    assert_eq!(report()["status"], "complete");
+    assert!(out.join("garment.png").is_file() && out.join("frames/skin_00008.obj").is_file());
+    // the second run fails at its third frame: a folder stands where it goes
+    std::fs::remove_file(out.join("frames/skin_00004.obj")).expect("frame 4");
+    std::fs::create_dir_all(out.join("frames/skin_00004.obj")).expect("dir");
+    let o = run();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("skin_00004.obj"),
+        "{err}"
+    );
+    let rep = report();
+    let status = rep["status"].as_str().unwrap_or("");
+    assert!(
+        status.starts_with("failed: ") && status.contains("skin_00004.obj"),
+        "{rep}"
+    );
+    assert_eq!(rep["steps"], 0, "{rep}");
+    for f in [
+        "garment.png",
+        "tissue.vtu",
+        "animation.glb",
+        "frames/skin_00006.obj",
+        "frames/skin_00008.obj",
+    ] {
+        assert!(!out.join(f).exists(), "{f} of the earlier run is left");
+    }
+    assert!(out.join("frames/skin_00002.obj").is_file());
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// Runs `snug check PATH` with at most 2 GB of address space, so that code reading an endless
+/// file whole fails instead of taking the machine's memory.
+#[cfg(unix)]
+fn check_bounded(path: &Path) -> std::process::Output {
+    Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 2000000 && exec \"$0\" check \"$1\"")
+        .arg(env!("CARGO_BIN_EXE_snug"))
+        .arg(path)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("run snug")
+}
+
+/// A scene path naming a device or a 5 MB file of junk, and a scene whose mesh is junk or a
+/// device, are refused with the file, its kind and the limit named and at most a line of the
+/// input quoted.
+#[cfg(unix)]
+#[test]
+fn huge_and_endless_inputs_are_refused() {
+    let d = tmp("bounded");
+    std::fs::create_dir_all(&d).expect("dir");
+    let short = |o: &std::process::Output| {
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(!o.status.success() && !err.contains("panicked"), "{err}");
+        assert!(err.len() < 600 && err.lines().count() == 1, "{err}");
+        err
+    };
+    let err = short(&check_bounded(Path::new("/dev/zero")));
+    assert!(
+        err.contains("/dev/zero") && err.contains("scene file") && err.contains("4 MiB"),
+        "{err}"
+    );
+    let junk = d.join("junk.ron");
+    std::fs::write(&junk, format!("Scene(name: \"x\", {}", "a".repeat(5 << 20))).expect("write");
+    let err = short(&check_bounded(&junk));
+    assert!(err.contains("junk.ron") && err.contains("4 MiB"), "{err}");
+    // under the limit, the parser's message quotes at most a short line of the input
+    std::fs::write(&junk, format!("Scene(name: \"x\", {}", "a".repeat(3 << 20))).expect("write");
+    let err = short(&check_bounded(&junk));
+    assert!(err.contains("junk.ron:1:"), "{err}");
+    // meshes: a device and a file of junk bytes referenced by the scene
+    let base = small_scene("junk mesh", 2);
+    let start = base.find("shape: Tube(").expect("tube");
+    let end = base[start..].find(")),").expect("end") + start + 3;
+    let obj = d.join("junk.obj");
+    std::fs::write(
+        &obj,
+        (0..1u32 << 20)
+            .map(|i| (i.wrapping_mul(7919) % 251) as u8)
+            .collect::<Vec<u8>>(),
+    )
+    .expect("write");
+    for (mesh, what) in [("/dev/zero", "device"), ("junk.obj", "not UTF-8")] {
+        let mh =
+            format!("shape: MorphTargets(skeleton: {mesh:?}, muscle: {mesh:?}, skin: {mesh:?}),");
+        let scene = d.join("mesh.ron");
+        std::fs::write(&scene, format!("{}{}{}", &base[..start], mh, &base[end..])).expect("write");
+        let err = short(&check_bounded(&scene));
+        assert!(
+            err.contains(mesh) && err.contains("OBJ mesh") && err.contains(what),
+            "{err}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// A UTF-8 byte-order mark at the top of a scene is accepted.
+#[test]
+fn a_scene_with_a_byte_order_mark_is_read() {
+    let d = tmp("bom");
+    std::fs::create_dir_all(&d).expect("dir");
+    let f = d.join("bom.ron");
+    std::fs::write(&f, format!("\u{feff}{}", small_scene("bom", 2))).expect("write");
+    let o = snug().arg("check").arg(&f).output().expect("run snug");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// SIGTERM during `snug run` stops it at the next step: exit code 130, the frames so far and a
+/// report marked interrupted, no temporary file left.
+#[cfg(unix)]
+#[test]
+fn sigterm_stops_a_run_with_its_outputs_written() {
+    let d = tmp("sigterm");
+    let out = d.join("out");
+    let scene = d.join("s.ron");
+    std::fs::create_dir_all(&d).expect("dir");
+    std::fs::write(&scene, small_scene("long", 1_000_000)).expect("write");
+    let mut child = snug()
+        .args(["run", "--quiet"])
+        .arg(&scene)
+        .arg("--out")
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run snug");
+    // stepping once the frame of step 2 is there
+    let started = std::time::Instant::now();
+    while !out.join("frames/skin_00002.obj").exists() {
+        assert!(
+            started.elapsed().as_secs() < 120,
+            "the run did not start stepping"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let st = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(st.success());
+    let stopped = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait") {
+            break s;
+        }
+        if stopped.elapsed().as_secs() > 120 {
+            let _ = child.kill();
+            panic!("snug did not stop on SIGTERM");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        use std::io::Read as _;
+        let _ = e.read_to_string(&mut err);
+    }
+    assert_eq!(status.code(), Some(130), "{status:?}: {err}");
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report"))
+            .expect("json");
+    assert_eq!(rep["status"], "interrupted", "{rep}");
+    assert_eq!(rep["interrupted"], true);
+    let steps = rep["steps"].as_u64().expect("steps");
+    assert!((2..1_000_000).contains(&steps), "{steps}");
+    assert!(out.join(format!("frames/skin_{steps:05}.obj")).is_file());
+    assert!(out.join("garment.png").is_file() && out.join("animation.glb").is_file());
+    let temporary: Vec<PathBuf> = files_under(&out)
+        .into_iter()
+        .filter(|p| p.to_string_lossy().contains(".tmp-"))
+        .collect();
+    assert!(temporary.is_empty(), "{temporary:?}");
+    let _ = std::fs::remove_dir_all(&d);
+}
