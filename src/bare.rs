@@ -150,7 +150,9 @@ pub fn run_bare(
     }
     bar.finish_and_clear();
     let wall = t0.elapsed().as_secs_f64();
-    if scene.output_every > 0 || out.is_some() {
+    // the last state, unless the loop already wrote it (a run stopped right after a frame)
+    let written = frames.times.last() == Some(&(done as f64 * scene.dt));
+    if (scene.output_every > 0 || out.is_some()) && !written {
         write_frame(done, &body.x, &mut frames)?;
     }
     report.steps = done;

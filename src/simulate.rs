@@ -260,7 +260,9 @@ fn run_coupled(
     }
     bar.finish_and_clear();
     let wall = t0.elapsed().as_secs_f64();
-    if scene.output_every > 0 || out.is_some() {
+    // the last state, unless the loop already wrote it (a run stopped right after a frame)
+    let written = frames.times.last() == Some(&(done as f64 * scene.dt));
+    if (scene.output_every > 0 || out.is_some()) && !written {
         write_frame(done, &mut stepper, &mut frames)?;
     }
     let (skin, cloth) = stepper.finish()?;

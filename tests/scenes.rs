@@ -356,3 +356,35 @@ fn trousers_squeeze_the_hips_and_buttocks() {
     );
     assert!(r.contact.p95_pressure_kpa > 0.5, "{}", json(&r));
 }
+
+/// A run stopped before its first step (the stop flag already set, as a signal right after a
+/// frame would leave it) still writes whole outputs: the last state is the frame already
+/// written, not written twice (which the animation writer refuses), and the report says the
+/// run was interrupted.
+#[test]
+fn a_run_stopped_right_after_a_frame_writes_its_outputs_once() {
+    for scene in ["scenes/bracelet.ron", "scenes/human-run-bare.ron"] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(scene);
+        let out = std::env::temp_dir().join(format!(
+            "snug-scenes-{}-stopped-{}",
+            std::process::id(),
+            path.file_stem().and_then(|s| s.to_str()).unwrap_or("x"),
+        ));
+        let _ = std::fs::remove_dir_all(&out);
+        let s = Scene::load(&path).unwrap_or_else(|e| panic!("{scene}: {e:#}"));
+        let opts = RunOptions {
+            steps: Some(5),
+            quiet: true,
+            ..RunOptions::default()
+        };
+        let report = snug::run(&s, Some(&out), &opts, Arc::new(AtomicBool::new(true)))
+            .unwrap_or_else(|e| panic!("{scene}: {e:#}"));
+        assert!(
+            report.interrupted && report.steps == 0,
+            "{scene}: {}",
+            json(&report)
+        );
+        assert!(out.join("animation.glb").is_file(), "{scene}: no animation");
+        let _ = std::fs::remove_dir_all(&out);
+    }
+}
