@@ -37,7 +37,8 @@
 //!    cloth by `h·v` with the velocity gravity and tension gave it, so a sticking contact would
 //!    creep by `g·h²·sin θ` per step on a slope (68 mm/s at 24.6° and h = 1/60 s). A contact
 //!    whose slip step 2 stopped ([`ExchangeStats::sticking`]) is therefore held in the next
-//!    cloth solve to the skin point's whole velocity, and stays held while the force that hold
+//!    cloth solve to the skin point's whole velocity (and back over the skin point it stuck
+//!    to), and stays held while the force that hold
 //!    exerts stays inside Coulomb's cone (`|f_t| ≤ μ·max(f_n, r)`); outside it the contact is
 //!    released to slide with step 2's kinetic friction. The hold's tangential force is not
 //!    handed to the skin (the skin feels the garment's normal load and the kinetic impulses):
@@ -107,6 +108,13 @@ pub struct SkinSurface {
     /// Normal stiffness of the garment at the contacts, as `∂f/∂x` blocks per surface vertex
     /// (`−K·n nᵀ`), applied implicitly by the skin's next step.
     pub stiffness: Vec<DMat3>,
+    /// The velocity change each surface vertex is expected to make over the next step: the
+    /// skinned pose's, extrapolated from its last three poses (empty for a body that does not
+    /// move). The contact holds aim at the skin's velocity at the end of the step the cloth is
+    /// about to take, not at the end of the last one: on a limb accelerating at `a` that is the
+    /// gap `a·h²` per step (2.8 mm at 10 m/s² and h = 1/60 s) the holds would otherwise open or
+    /// close.
+    pub dv_ahead: Vec<DVec3>,
 }
 
 /// The cloth side: flat arrays of the cloth engine.
@@ -675,6 +683,7 @@ mod tests {
             area: vec![2.0, 2.0],
             force: Vec::new(),
             stiffness: Vec::new(),
+            dv_ahead: Vec::new(),
         };
         (dph, skin)
     }
@@ -770,6 +779,7 @@ mod tests {
             area: vec![1.0; 4],
             force: Vec::new(),
             stiffness: Vec::new(),
+            dv_ahead: Vec::new(),
         };
         let mut x = vec![
             DVec3::new(-0.1, 0.0105, 0.0),

@@ -188,3 +188,49 @@ fn static_friction_holds_on_soft_tissue_and_velocity_friction_alone_creeps() {
         1e3 * creep.creep
     );
 }
+
+/// A moving body: the holds aim at where the skin will be at the end of the step they act in
+/// (`SkinSurface::dv_ahead`, from the pose's last three targets), not where its last velocity
+/// would take it. A rigid slab lifts a patch at 20 m/s²: aiming at the last velocity, the
+/// slab would run into the patch by `a·h²` = 5.6 mm every step before the exchange pushed it
+/// out; with the look-ahead it stays within 0.1 mm (exact for a constant acceleration).
+#[test]
+fn holds_follow_an_accelerating_body() {
+    let skin = slab(DMat3::IDENTITY);
+    let x0 = skin.x.clone();
+    let n = x0.len();
+    let cloth = patch(DMat3::IDENTITY);
+    let contact = ContactParams {
+        friction: 0.5,
+        ..ContactParams::default()
+    };
+    let band = PrismBand::new(0.01, 0.02).expect("band");
+    let mut st = CoupledStepper::new(skin, cloth, contact, band, true).expect("stepper");
+    let (a, dt) = (20.0, 1.0 / 60.0);
+    let mut worst = 0.0f64;
+    for k in 1..=40 {
+        let t = k as f64 * dt - 0.25;
+        let lift = if t > 0.0 { 0.5 * a * t * t } else { 0.0 };
+        st.set_pose(
+            x0.iter().map(|p| *p + DVec3::Y * lift).collect(),
+            vec![glam::DQuat::IDENTITY; n],
+        )
+        .expect("pose");
+        let s = st.step(dt).expect("step");
+        if t > 3.0 * dt {
+            worst = worst.max(s.max_depth_before);
+        }
+    }
+    let (_, cloth) = st.finish().expect("finish");
+    let lifted = 0.5 * a * (40.0 * dt - 0.25_f64).powi(2);
+    assert!(
+        (centroid(&cloth.x).y - lifted).abs() < 0.01,
+        "the patch was left behind: at {} m, the slab at {lifted} m",
+        centroid(&cloth.x).y
+    );
+    assert!(
+        worst < 1e-4,
+        "the accelerating slab ran {} mm into the patch before the exchange",
+        1e3 * worst
+    );
+}

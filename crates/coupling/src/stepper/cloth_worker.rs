@@ -6,8 +6,8 @@
 use super::{ClothCmd, ClothReply, in_pool};
 use crate::dph::{Dph, SurfaceHit};
 use crate::exchange::{
-    ClothForces, ClothSide, ContactParams, ExchangeScratch, contact_reactions, exchange,
-    max_penetration_after,
+    ClothForces, ClothSide, ContactParams, ExchangeScratch, SkinSurface, contact_reactions,
+    exchange, max_penetration_after,
 };
 use cloth_sim::{Cloth, ContactHold};
 use crossbeam_channel::{Receiver, Sender};
@@ -35,9 +35,11 @@ pub(super) fn cloth_worker(
     let mut cloth_k = vec![0.0; cloth.x.len()];
     let mut cloth_load = vec![0.0; cloth.x.len()];
     let mut holds: Vec<ContactHold> = Vec::new();
-    // Static friction: per cloth vertex, whether its contact is held sticking in the next
-    // cloth step; and the holds of the step just taken, for the Coulomb test on their forces.
-    let mut sticks = vec![false; cloth.x.len()];
+    // Static friction: per cloth vertex, the skin point its contact sticks to in the next
+    // cloth step (if it sticks); and the holds of the step just taken, for the Coulomb test on
+    // their forces.
+    let mut sticks: Vec<Option<Anchor>> = vec![None; cloth.x.len()];
+    let mut sticks_next: Vec<Option<Anchor>> = vec![None; cloth.x.len()];
     let mut held: Vec<ContactHold> = Vec::new();
     // Per-exchange buffers, kept so the cloth thread does not allocate per step.
     let mut force = Vec::with_capacity(cloth.x.len());
@@ -121,14 +123,19 @@ pub(super) fn cloth_worker(
                     let penetration = max_penetration_after(&dph, &cloth.x, &mut scratch);
                     if params.static_friction {
                         sticking_contacts(
-                            &stats.sticking,
-                            &held,
-                            cloth.contact_forces(),
-                            &cloth_normals,
-                            &cloth_load,
-                            step_params.friction,
-                            &mut sticks,
+                            &StickInputs {
+                                stopped: &stats.sticking,
+                                hits: &scratch.vertex_hits,
+                                held: &held,
+                                hold_forces: cloth.contact_forces(),
+                                normals: &cloth_normals,
+                                load: &cloth_load,
+                                friction: step_params.friction,
+                            },
+                            &sticks,
+                            &mut sticks_next,
                         );
+                        std::mem::swap(&mut sticks, &mut sticks_next);
                     }
                     if params.contact_constraints {
                         hold_pressing_vertices(
@@ -136,13 +143,14 @@ pub(super) fn cloth_worker(
                                 hits: &scratch.vertex_hits,
                                 force: &force,
                                 inv_mass: &inv_mass,
+                                cloth_x: &cloth.x,
                                 cloth_v: &cloth.v,
                                 sticks: &sticks,
                                 thickness: params.thickness,
                                 dt,
                             },
                             &dph,
-                            &surface.v,
+                            &surface,
                             &mut holds,
                         );
                     }
@@ -151,7 +159,7 @@ pub(super) fn cloth_worker(
                 let _ = tx.send(ClothReply::Exchanged {
                     dph,
                     surface,
-                    stats,
+                    stats: Box::new(stats),
                     penetration,
                     seconds: t0.elapsed().as_secs_f64(),
                 });
@@ -174,10 +182,13 @@ struct HoldInputs<'a> {
     /// Internal + gravity force per cloth vertex at the corrected positions, N.
     force: &'a [DVec3],
     inv_mass: &'a [f64],
+    /// Cloth positions after the exchange.
+    cloth_x: &'a [DVec3],
     /// Cloth velocities after the exchange.
     cloth_v: &'a [DVec3],
-    /// Per cloth vertex: whether its contact sticks in the next step ([`sticking_contacts`]).
-    sticks: &'a [bool],
+    /// Per cloth vertex: the skin point its contact sticks to in the next step, if it sticks
+    /// ([`sticking_contacts`]).
+    sticks: &'a [Option<Anchor>],
     thickness: f64,
     dt: f64,
 }
@@ -192,11 +203,14 @@ struct HoldInputs<'a> {
 /// the band then tunnels, or its vertices, corrected along different facet normals, chatter.
 /// The factor 2 is hysteresis: a held vertex ends at the offset, so it stays held while it
 /// keeps pressing. A sticking contact (`inp.sticks`, static friction) is held in all three
-/// directions: tangentially to the skin point's velocity too (docs/model.md, "Contact").
+/// directions: tangentially to the velocity that brings it back over the skin point it stuck
+/// to, moving with that point (docs/model.md, "Contact"). The skin's velocity is the one the
+/// skin thread handed over, a step old; aiming at the anchor each step keeps the error of that
+/// lag (`a·h²` for a skin accelerating at `a`) from adding up over the steps.
 fn hold_pressing_vertices(
     inp: HoldInputs<'_>,
     dph: &Dph,
-    skin_v: &[DVec3],
+    skin: &SkinSurface,
     out: &mut Vec<ContactHold>,
 ) {
     out.clear();
@@ -210,16 +224,28 @@ fn hold_pressing_vertices(
         if inp.force[i].dot(n) >= 0.0 {
             continue;
         }
-        let t = tris[h.triangle as usize];
-        let vs: DVec3 = (0..3)
-            .map(|k| h.barycentric[k] * skin_v.get(t[k] as usize).copied().unwrap_or_default())
-            .sum();
+        let at = |tri: u32, w: [f64; 3], x: &[DVec3]| -> DVec3 {
+            let t = tris[tri as usize];
+            (0..3)
+                .map(|k| w[k] * x.get(t[k] as usize).copied().unwrap_or_default())
+                .sum()
+        };
+        // the skin point's velocity at the end of the coming step (see `SkinSurface::dv_ahead`)
+        let v_end = |tri: u32, w: [f64; 3]| at(tri, w, &skin.v) + at(tri, w, &skin.dv_ahead);
+        let vs = v_end(h.triangle, h.barycentric);
         // Aim just inside the contact distance, so the held vertex is a contact at the next
         // exchange (friction and the reaction see it); the correction that follows is 1 % of
         // the thickness.
         let normal_speed = vs.dot(n) + (0.99 * inp.thickness - h.signed_distance) / inp.dt;
-        let sticking = inp.sticks.get(i).copied().unwrap_or(false);
-        let along = if sticking { vs } else { inp.cloth_v[i] };
+        let anchor = inp.sticks.get(i).copied().flatten();
+        let sticking = anchor.is_some();
+        let along = match anchor {
+            Some(a) => {
+                v_end(a.triangle, a.barycentric)
+                    + (at(a.triangle, a.barycentric, dph.positions()) - inp.cloth_x[i]) / inp.dt
+            }
+            None => inp.cloth_v[i],
+        };
         out.push(ContactHold {
             vertex: i as u32,
             normal: n,
@@ -240,18 +266,33 @@ fn hold_pressing_vertices(
 /// oriented like the skin's), as `r` is: a tight garment's normal load is normal to the cloth,
 /// and measured against a skin facet that tilts under the cloth it would leak into `f_t`.
 fn sticking_contacts(
-    stopped: &[u32],
-    held: &[ContactHold],
-    hold_forces: &[(u32, DVec3)],
-    normals: &[DVec3],
-    load: &[f64],
-    friction: f64,
-    sticks: &mut [bool],
+    inp: &StickInputs<'_>,
+    previous: &[Option<Anchor>],
+    sticks: &mut [Option<Anchor>],
 ) {
-    sticks.fill(false);
+    let StickInputs {
+        stopped,
+        hits,
+        held,
+        hold_forces,
+        normals,
+        load,
+        friction,
+    } = *inp;
+    // a contact that keeps sticking keeps its anchor; a new one sticks where it is now
+    let anchor = |i: usize| {
+        previous.get(i).copied().flatten().or_else(|| {
+            hits.get(i).copied().flatten().map(|h| Anchor {
+                triangle: h.triangle,
+                barycentric: h.barycentric,
+            })
+        })
+    };
+    sticks.fill(None);
     for &i in stopped {
-        if let Some(s) = sticks.get_mut(i as usize) {
-            *s = true;
+        let i = i as usize;
+        if i < sticks.len() {
+            sticks[i] = anchor(i);
         }
     }
     // `hold_forces` lists the accepted holds in the order they were set (pinned vertices and
@@ -275,10 +316,41 @@ fn sticking_contacts(
         let f_n = f.dot(n);
         let f_t = (f - f_n * n).length();
         let normal = f_n.max(load.get(i).copied().unwrap_or(0.0));
-        if let Some(s) = sticks.get_mut(i) {
-            *s = f_t <= friction * normal;
+        if i < sticks.len() {
+            sticks[i] = if f_t <= friction * normal {
+                anchor(i)
+            } else {
+                None
+            };
         }
     }
+}
+
+/// What [`sticking_contacts`] reads.
+#[derive(Clone, Copy)]
+struct StickInputs<'a> {
+    /// The cloth vertices whose slip this exchange's friction stopped.
+    stopped: &'a [u32],
+    /// Per cloth vertex: its DPH hit in this exchange (a new anchor).
+    hits: &'a [Option<SurfaceHit>],
+    /// The holds of the cloth step just taken, in increasing vertex order.
+    held: &'a [ContactHold],
+    /// The force each of those holds exerted (`Cloth::contact_forces`).
+    hold_forces: &'a [(u32, DVec3)],
+    /// The cloth's vertex normals.
+    normals: &'a [DVec3],
+    /// The quasi-static normal load per cloth vertex, N.
+    load: &'a [f64],
+    /// Coulomb's μ.
+    friction: f64,
+}
+
+/// The skin point a sticking contact is held over: a triangle of the DPH's surface and the
+/// barycentric weights of the point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Anchor {
+    triangle: u32,
+    barycentric: [f64; 3],
 }
 
 /// The garment's normal stiffness at each vertex, `K = 4·T` (a node of a membrane under

@@ -119,7 +119,7 @@ enum ClothReply {
     Exchanged {
         dph: Box<Dph>,
         surface: SkinSurface,
-        stats: crate::exchange::ExchangeStats,
+        stats: Box<crate::exchange::ExchangeStats>,
         penetration: f64,
         seconds: f64,
     },

@@ -26,6 +26,9 @@ pub(super) fn skin_worker(
     let mut rigid_pose: Option<Vec<DVec3>> = None;
     let mut rigid_v: Vec<DVec3> = vec![DVec3::ZERO; ids.len()];
     let mut surf_x: Vec<DVec3> = ids.iter().map(|&i| body.x[i as usize]).collect();
+    // the surface's last three pose targets (newest last), for the holds' look-ahead
+    let mut poses: Vec<Vec<DVec3>> = Vec::with_capacity(3);
+    let mut dv_ahead: Vec<DVec3> = Vec::new();
     let inv_mass: Vec<f64> = ids
         .iter()
         .map(|&i| {
@@ -104,6 +107,14 @@ pub(super) fn skin_worker(
                 } else {
                     ids.iter().map(|&i| body.v[i as usize]).collect()
                 };
+                // the pose's velocity change over the last step, expected again over the next
+                // (second difference of the last three targets)
+                if poses.len() == 3 {
+                    dv_ahead.resize(ids.len(), DVec3::ZERO);
+                    for (k, d) in dv_ahead.iter_mut().enumerate() {
+                        *d = (poses[2][k] - 2.0 * poses[1][k] + poses[0][k]) / dt;
+                    }
+                }
                 let refit_seconds = t0.elapsed().as_secs_f64();
                 let volume = if rigid {
                     body.total_volume()
@@ -131,6 +142,7 @@ pub(super) fn skin_worker(
                         area: area.clone(),
                         force: Vec::new(),
                         stiffness: Vec::new(),
+                        dv_ahead: dv_ahead.clone(),
                     },
                     stats: Box::new(stats),
                     refit_seconds,
@@ -161,6 +173,10 @@ pub(super) fn skin_worker(
                     )));
                     return;
                 }
+                if poses.len() == 3 {
+                    poses.remove(0);
+                }
+                poses.push(ids.iter().map(|&i| positions[i as usize]).collect());
                 if rigid {
                     rigid_pose = Some(positions);
                 } else if let Err(e) = body.set_pose(&positions, &rotations) {
