@@ -53,14 +53,14 @@ impl InputKind {
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
     /// The file could not be opened or read.
-    #[error("cannot read {kind} {path}: {source}")]
+    #[error("cannot read {kind} {path}: {reason}")]
     Io {
         /// What the file should be.
         kind: &'static str,
         /// The file.
         path: PathBuf,
-        /// The operating system's error.
-        source: std::io::Error,
+        /// The operating system's error (in the message, not a `source`: anyhow would print it twice).
+        reason: std::io::Error,
     },
     /// The path names a device (`/dev/zero`, `/dev/urandom`, a terminal), not a file.
     #[error("{kind} {path} is a device, not a file (a {kind} is read up to {limit_mib} MiB)")]
@@ -109,10 +109,10 @@ pub fn read_text(path: &Path, kind: InputKind) -> Result<String, InputError> {
 
 /// [`read_text`] with the limit `limit`, bytes.
 fn read_text_limited(path: &Path, kind: InputKind, limit: u64) -> Result<String, InputError> {
-    let io = |source| InputError::Io {
+    let io = |reason| InputError::Io {
         kind: kind.name(),
         path: path.to_path_buf(),
-        source,
+        reason,
     };
     let too_large = || InputError::TooLarge {
         kind: kind.name(),

@@ -194,6 +194,17 @@ fn check_rejects_absurd_parameters_and_missing_meshes() {
     let o = snug().arg("check").arg(&f).output().expect("run");
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("nope1.obj"), "{err}");
+    // the operating system's reason is said once
+    let o = snug()
+        .arg("check")
+        .arg(d.join("absent.ron"))
+        .output()
+        .expect("run");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("absent.ron") && err.matches("os error").count() == 1,
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(&d);
 }
 

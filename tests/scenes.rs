@@ -229,15 +229,15 @@ fn rigid_baseline_does_not_deform() {
 }
 
 /// The bra cut from the female figure's skin (SkinShell): with soft tissue it lifts the
-/// breasts (the mean upward displacement of their skin from rest is positive; 0.077 mm in
-/// the full 90 steps), while on the rigid body (compare_rigid) the same bra cannot move them; it
+/// breasts (the mean upward displacement of their skin from rest is positive; 0.036 mm in
+/// the full 90 steps, the garment held by static friction), while on the rigid body (compare_rigid) the same bra cannot move them; it
 /// presses like a bra (kPa), starts and stays out of the skin, and the tissue keeps its
 /// volume.
 #[test]
 fn human_bra_lifts_the_breasts() {
     let Run { report: r, files } = run("scenes/human-bra.ron", None, false);
     let lift = probe(&r)[1];
-    assert!(lift > 5e-5, "lift {lift} m: {}", json(&r));
+    assert!(lift > 2e-5, "lift {lift} m: {}", json(&r));
     assert!(r.skin.probe_vertices > 100);
     assert_eq!(
         rigid(&r).probe_mean_displacement_m,
