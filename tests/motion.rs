@@ -49,8 +49,12 @@ fn the_arm_raise_bracelet_rides_the_motion() {
             st.volume_change_rel
         );
     }
+    // in contact from the end of the fit-in (0.5 s) on
     assert!(
-        r.series.iter().filter(|s| s.contacts > 50).count() > 90,
+        r.series
+            .iter()
+            .filter(|s| s.t > 0.5)
+            .all(|s| s.contacts > 50),
         "the band lost the arm"
     );
     // the forearm rose: the garment's centre is well above where it was fitted

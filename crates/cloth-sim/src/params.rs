@@ -102,6 +102,11 @@ pub struct ClothParams {
     pub size_factor: f64,
     /// Optional fit-in phase. Default `None`.
     pub fit_in: Option<FitIn>,
+    /// Gravity during the fit-in phase too. Default `false`: the garment is put on weightless
+    /// (as the coupling puts it on frictionless), and gravity acts from the end of the fit-in,
+    /// when friction grips; a band tightening on a short limb under its own weight and without
+    /// friction would slide off its end.
+    pub fit_in_gravity: bool,
     /// Stiffness of each seam's zero-length spring, N/m. Default `None`: the fabric's larger
     /// stretch stiffness ([`ClothParams::seam_stiffness_for`]), so a seam is about as stiff
     /// as the fabric it joins (a fixed 1,000 N/m let a tight denim belt's seam open by
@@ -118,6 +123,7 @@ impl Default for ClothParams {
             solver: LinearSolver::Cholesky,
             size_factor: 1.0,
             fit_in: None,
+            fit_in_gravity: false,
             seam_stiffness: None,
         }
     }

@@ -468,3 +468,38 @@ fn sticking_holds_carry_the_whole_weight() {
         }
     }
 }
+
+/// A garment is put on weightless: during its fit-in phase gravity does not act (unless
+/// `fit_in_gravity`), and from its end it does.
+#[test]
+fn gravity_acts_from_the_end_of_the_fit_in() {
+    for fit_in_gravity in [false, true] {
+        let params = ClothParams {
+            fit_in: Some(cloth_sim::FitIn {
+                initial_scale: 1.0,
+                duration: 0.5,
+            }),
+            fit_in_gravity,
+            ..Default::default()
+        };
+        let mut c = Cloth::from_garment(square(0.2, 0.05), cotton(), params).expect("build");
+        let fall = |c: &Cloth| c.v.iter().map(|v| v.y).sum::<f64>() / c.v.len() as f64;
+        for _ in 0..15 {
+            c.step(1.0 / 60.0).expect("step");
+        }
+        let during = fall(&c);
+        for _ in 0..30 {
+            c.step(1.0 / 60.0).expect("step");
+        }
+        let after = fall(&c);
+        if fit_in_gravity {
+            assert!(during < -2.0, "falls during the fit-in: {during} m/s");
+        } else {
+            assert!(
+                during.abs() < 1e-9,
+                "weightless fit-in moved at {during} m/s"
+            );
+            assert!(after < -1.0, "no fall after the fit-in: {after} m/s");
+        }
+    }
+}

@@ -153,6 +153,8 @@ fn fit_in_friction_decides_whether_the_fit_in_phase_grips() {
                     initial_scale: 1.0,
                     duration: 10.0,
                 }),
+                // the patch's weight during the fit-in is what friction holds or not
+                fit_in_gravity: true,
                 ..ClothParams::default()
             },
         );

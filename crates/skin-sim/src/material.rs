@@ -173,7 +173,7 @@ pub struct TissueMaterial {
     pub bulge_threshold: f64,
     /// Mass-proportional global damping in 1/s (default `2.0`).
     pub global_damping: f64,
-    /// Gravity on (default `false`).
+    /// Gravity on (default `true`; `g` = 9.81 m/s² along −Y).
     pub gravity: bool,
     /// With gravity on, hold each free vertex up with the internal force it has in the
     /// measured shape, `−m·g` turned with the pose (default `true`: the rest shape is the
@@ -210,7 +210,7 @@ impl Default for TissueMaterial {
             bulge_radius: 0.06,
             bulge_threshold: 0.0005,
             global_damping: 2.0,
-            gravity: false,
+            gravity: true,
             gravity_support: true,
             volume_range: VolumeRange::default(),
             disable_volume_constraint: false,

@@ -96,6 +96,18 @@ impl Cloth {
         self.time
     }
 
+    /// The gravity acting now, m/s²: [`ClothParams::gravity`], or zero during the fit-in
+    /// phase unless [`ClothParams::fit_in_gravity`].
+    #[must_use]
+    pub fn gravity_now(&self) -> DVec3 {
+        let fitting = self.params.fit_in.is_some_and(|f| self.time < f.duration);
+        if fitting && !self.params.fit_in_gravity {
+            DVec3::ZERO
+        } else {
+            self.params.gravity
+        }
+    }
+
     /// The fabric's thickness, m.
     #[must_use]
     pub fn thickness(&self) -> f64 {

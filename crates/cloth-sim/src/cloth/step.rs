@@ -137,7 +137,7 @@ impl Cloth {
             let (x, v, m) = (&self.x, &self.v, &self.mass);
             let pat = &*self.pattern;
             let wings = &self.wings;
-            let g = self.params.gravity;
+            let g = self.gravity_now();
             let row = |(i, r): (usize, &mut DVec3)| {
                 let mut acc = DVec3::ZERO;
                 for &src in &vs[vp[i] as usize..vp[i + 1] as usize] {

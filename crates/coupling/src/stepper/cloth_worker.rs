@@ -100,7 +100,7 @@ pub(super) fn cloth_worker(
                         &mut scratch,
                     );
                     let mut stats = stats;
-                    let g = cloth.params().gravity;
+                    let g = cloth.gravity_now();
                     cloth.internal_forces_into(&mut force);
                     for (f, m) in force.iter_mut().zip(&cloth.mass) {
                         *f += *m * g;

@@ -242,8 +242,10 @@ mod tests {
             crate::Elasticity::Springs,
             crate::Elasticity::FINITE_ELEMENT,
         ] {
+            // without gravity: a turned support no longer balances it (the test below)
             rigid_turn(TissueMaterial {
                 elasticity,
+                gravity: false,
                 ..TissueMaterial::default()
             });
         }

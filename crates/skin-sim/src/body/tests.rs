@@ -401,6 +401,7 @@ fn assembly_matches_a_plain_element_loop_with(elasticity: crate::Elasticity) {
 #[test]
 fn assembly_clears_rows_whose_slots_edges_do_not_cover() {
     let (mut body, ids) = tube_body(16, 12);
+    body.material.gravity = false;
     squeeze(&mut body, &ids);
     let h = 1.0 / 60.0;
     body.global_volume_forces(h);
