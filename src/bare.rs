@@ -182,6 +182,9 @@ pub fn run_bare(
             rigid: None,
         }
         .write(o)?;
+        if !opts.no_pictures {
+            crate::page::write_page(o, scene, &report)?;
+        }
     }
     Ok(report)
 }

@@ -47,6 +47,7 @@ pub mod garment;
 pub mod landmarks;
 pub mod motion;
 pub mod outputs;
+pub mod page;
 pub mod report;
 pub mod scene;
 pub mod section;

@@ -373,6 +373,9 @@ pub fn run(
             }),
         }
         .write(o)?;
+        if !opts.no_pictures {
+            crate::page::write_page(o, scene, &report)?;
+        }
     }
     Ok(report)
 }
