@@ -16,6 +16,10 @@
 //! buffer itself.
 //!
 //! Frame times are shifted so the animation starts at 0 s.
+//!
+//! A mesh added with [`GlbAnimation::mesh_with_colours`] also carries one linear RGB colour
+//! per vertex (`COLOR_0`, the same in every frame, `12 × vertices` bytes), shown unchanged
+//! under a white base colour: a colour map on the surface.
 
 use std::io::Write;
 use std::path::Path;
@@ -53,6 +57,8 @@ pub struct GlbMesh<'a> {
 pub struct GlbAnimation<'a> {
     times: &'a [f64],
     meshes: Vec<GlbMesh<'a>>,
+    /// Per mesh, its per-vertex linear RGB colours, if any.
+    vertex_colours: Vec<Option<&'a [[f32; 3]]>>,
     stride: usize,
     max_frames: Option<usize>,
     morph_normals: bool,
@@ -65,6 +71,7 @@ impl<'a> GlbAnimation<'a> {
         Self {
             times,
             meshes: Vec::new(),
+            vertex_colours: Vec::new(),
             stride: 1,
             max_frames: None,
             morph_normals: false,
@@ -74,6 +81,16 @@ impl<'a> GlbAnimation<'a> {
     /// Adds a mesh.
     pub fn mesh(mut self, mesh: GlbMesh<'a>) -> Self {
         self.meshes.push(mesh);
+        self.vertex_colours.push(None);
+        self
+    }
+
+    /// Adds a mesh with one linear RGB colour per vertex (glTF `COLOR_0`, each channel in
+    /// 0–1), the same in every frame; its material's base colour is white (with the alpha of
+    /// `mesh.colour`), so the colours show as given.
+    pub fn mesh_with_colours(mut self, mesh: GlbMesh<'a>, colours: &'a [[f32; 3]]) -> Self {
+        self.meshes.push(mesh);
+        self.vertex_colours.push(Some(colours));
         self
     }
 
@@ -167,6 +184,24 @@ impl<'a> GlbAnimation<'a> {
             }
             check_indices(&format!("mesh \"{}\" triangles", m.name), m.triangles, n)?;
         }
+        for (m, colours) in self.meshes.iter().zip(&self.vertex_colours) {
+            let Some(colours) = colours else { continue };
+            check_len(
+                &format!("mesh \"{}\" vertex colours", m.name),
+                m.frames[0].len(),
+                colours.len(),
+            )?;
+            if let Some((i, c)) = colours
+                .iter()
+                .enumerate()
+                .find(|(_, c)| c.iter().any(|x| !(0.0..=1.0).contains(x)))
+            {
+                return Err(OutputError::Invalid(format!(
+                    "mesh \"{}\" vertex {i} colour {c:?} is outside 0–1",
+                    m.name
+                )));
+            }
+        }
         Ok(())
     }
 
@@ -183,6 +218,12 @@ impl<'a> GlbAnimation<'a> {
             let n = m.frames[0].len();
             bin_size += 24 * n + 12 * m.triangles.len() + per_vertex * n * n_targets;
         }
+        bin_size += self
+            .vertex_colours
+            .iter()
+            .flatten()
+            .map(|c| 12 * c.len())
+            .sum::<usize>();
         if bin_size > (u32::MAX as usize) - (1 << 24) {
             return Err(OutputError::Invalid(format!(
                 "glTF binary would be {bin_size} bytes (over the 4 GiB GLB limit); subsample frames"
@@ -225,7 +266,19 @@ impl<'a> GlbAnimation<'a> {
                 }
                 targets.push(t);
             }
-            let colour = m.colour.unwrap_or([0.8, 0.8, 0.8, 1.0]);
+            let vertex_colours = self.vertex_colours[mi];
+            let col = vertex_colours.map(|c| {
+                b.vec3(
+                    c.iter()
+                        .map(|c| DVec3::new(c[0].into(), c[1].into(), c[2].into())),
+                    ARRAY_BUFFER,
+                    false,
+                )
+            });
+            let mut colour = m.colour.unwrap_or([0.8, 0.8, 0.8, 1.0]);
+            if vertex_colours.is_some() {
+                colour = [1.0, 1.0, 1.0, colour[3]];
+            }
             materials.push(json!({
                 "name": m.name,
                 "pbrMetallicRoughness": {
@@ -242,6 +295,9 @@ impl<'a> GlbAnimation<'a> {
                 "material": mi,
                 "mode": 4
             });
+            if let Some(col) = col {
+                prim["attributes"]["COLOR_0"] = json!(col);
+            }
             let mut mesh = json!({ "name": m.name, "primitives": [] });
             if n_targets > 0 {
                 prim["targets"] = Value::Array(targets);
@@ -573,6 +629,62 @@ mod tests {
         let (json, _) = parse(&glb);
         assert!(json.get("animations").is_none());
         assert!(json["meshes"][0]["primitives"][0].get("targets").is_none());
+    }
+
+    #[test]
+    fn vertex_colours_are_color_0_under_a_white_base() {
+        let (tris, frames, times) = quad_frames(3);
+        let colours = [
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [0.5, 0.5, 0.5],
+        ];
+        let mesh = GlbMesh {
+            name: "skin",
+            triangles: &tris,
+            frames: &frames,
+            colour: Some([0.2, 0.3, 0.4, 0.5]),
+        };
+        let glb = GlbAnimation::new(&times)
+            .mesh_with_colours(mesh, &colours)
+            .mesh(GlbMesh {
+                name: "garment",
+                ..mesh
+            })
+            .to_bytes()
+            .expect("encode");
+        let (json, bin) = parse(&glb);
+        let attrs = &json["meshes"][0]["primitives"][0]["attributes"];
+        let acc = &json["accessors"][attrs["COLOR_0"].as_u64().expect("COLOR_0") as usize];
+        assert_eq!(acc["type"], "VEC3");
+        assert_eq!(acc["count"], 4);
+        let view = &json["bufferViews"][acc["bufferView"].as_u64().expect("view") as usize];
+        let off = view["byteOffset"].as_u64().expect("off") as usize;
+        let stored: Vec<f32> = (0..12).map(|i| f32_at(bin, off + 4 * i)).collect();
+        assert_eq!(stored, colours.concat());
+        let base = &json["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"];
+        assert_eq!(base, &json!([1.0, 1.0, 1.0, 0.5]));
+        // the other mesh keeps its base colour and has no COLOR_0
+        assert!(
+            json["meshes"][1]["primitives"][0]["attributes"]
+                .get("COLOR_0")
+                .is_none()
+        );
+        let base = &json["materials"][1]["pbrMetallicRoughness"]["baseColorFactor"];
+        assert_eq!(base[0].as_f64().map(|x| x as f32), Some(0.2));
+
+        let err = GlbAnimation::new(&times)
+            .mesh_with_colours(mesh, &colours[..3])
+            .to_bytes()
+            .expect_err("too few colours");
+        assert!(err.to_string().contains("vertex colours"), "{err}");
+        let bright = [[0.0, 0.0, 0.0], [0.0, 1.5, 0.0], [0.0; 3], [0.0; 3]];
+        let err = GlbAnimation::new(&times)
+            .mesh_with_colours(mesh, &bright)
+            .to_bytes()
+            .expect_err("colour out of range");
+        assert!(err.to_string().contains("vertex 1"), "{err}");
     }
 
     #[test]

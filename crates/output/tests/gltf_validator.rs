@@ -131,6 +131,45 @@ fn single_frame_without_colour_passes_the_validator() {
     assert!(ok, "validator errors:\n{report}");
 }
 
+#[test]
+fn vertex_colours_pass_the_validator() {
+    let (_, tris) = octahedron();
+    let times: Vec<f64> = (0..5).map(|k| k as f64 / 60.0).collect();
+    let body = frames(5, 0.3, DVec3::ZERO);
+    let colours: Vec<[f32; 3]> = (0..6)
+        .map(|i| [i as f32 / 5.0, 0.5, 1.0 - i as f32 / 5.0])
+        .collect();
+    for (glb, name) in [
+        (
+            GlbAnimation::new(&times).mesh_with_colours(
+                GlbMesh {
+                    name: "skin",
+                    triangles: &tris,
+                    frames: &body,
+                    colour: None,
+                },
+                &colours,
+            ),
+            "coloured.glb",
+        ),
+        (
+            GlbAnimation::new(&times[..1]).mesh_with_colours(
+                GlbMesh {
+                    name: "skin",
+                    triangles: &tris,
+                    frames: &body[..1],
+                    colour: Some([1.0, 1.0, 1.0, 1.0]),
+                },
+                &colours,
+            ),
+            "coloured_still.glb",
+        ),
+    ] {
+        let (ok, report) = validate(&glb.to_bytes().expect("valid input"), name);
+        assert!(ok, "validator errors ({name}):\n{report}");
+    }
+}
+
 /// The check can fail: a GLB with one field broken is rejected.
 #[test]
 fn corrupted_glb_fails_the_validator() {
