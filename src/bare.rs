@@ -183,7 +183,13 @@ pub fn run_bare(
         }
         .write(o)?;
         if !opts.no_pictures {
-            crate::page::write_page(o, scene, &report)?;
+            let surfaces = crate::page::Surfaces {
+                skin: &skin_now,
+                skin_tris: &skin_tris,
+                disp: &disp,
+                contact: None,
+            };
+            crate::page::write_page(o, scene, &report, &surfaces)?;
         }
     }
     Ok(report)

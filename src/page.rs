@@ -9,14 +9,23 @@
 //! [`VIEWER_FILE`] (vendored under `assets/viewer/`), and the model and pictures are embedded
 //! as `data:` URIs, since Chromium refuses ES modules and `fetch` of sibling files there.
 //!
+//! A switch above the view replaces the animation by the final state with a colour map on
+//! the surfaces (contact pressure on the skin in kPa, indentation of the skin in mm, strain
+//! of the garment in %), each a still GLB with per-vertex colours (`COLOR_0`) embedded in the
+//! page, with a legend in its unit.
+//!
 //! It is not a viewer of its own: all 3-D drawing is model-viewer's (three.js).
 
 use crate::report::{Report, StepSample};
 use crate::scene::Scene;
+use crate::stats::percentile;
 use anyhow::{Context, Result, anyhow};
 use base64::Engine;
 use base64::engine::general_purpose::STANDARD as BASE64;
+use cloth_sim::Cloth;
+use glam::DVec3;
 use plotters::prelude::*;
+use snug_output::{ColourMap, GlbAnimation, GlbMesh};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -121,12 +130,42 @@ const SERIES: [Series; 6] = [
     },
 ];
 
+/// The state at the end of a run, on which the page's colour maps are drawn.
+#[derive(Clone, Copy)]
+pub struct Surfaces<'a> {
+    /// The skin surface at the end.
+    pub skin: &'a [DVec3],
+    /// The skin surface triangles.
+    pub skin_tris: &'a [[u32; 3]],
+    /// Per skin vertex, its displacement from rest along the rest normal, m (inward negative).
+    pub disp: &'a [f64],
+    /// The garment at the end and the contact pressure per skin triangle, Pa (none for a
+    /// bare figure).
+    pub contact: Option<(&'a Cloth, &'a [f64])>,
+}
+
+/// One colour map of the 3-D view: a still GLB of the final state with per-vertex colours.
+struct SurfaceMap {
+    /// Its key on the page.
+    name: &'static str,
+    /// Its label in the switch.
+    label: &'static str,
+    /// The legend's range, in `unit`.
+    range: (f64, f64),
+    /// The legend's unit.
+    unit: &'static str,
+    /// The GLB.
+    glb: Vec<u8>,
+}
+
 /// Writes `index.html`, [`VIEWER_FILE`] and `plots/*.svg` into the output folder `o`, from
-/// the files the run already wrote there (`animation.glb`, the PNG maps) and its `report`.
+/// the files the run already wrote there (`animation.glb`, the PNG maps), its `report` and
+/// the final state `surfaces` (the colour maps).
 ///
 /// # Errors
-/// A file that cannot be read or written, a plot that cannot be drawn.
-pub fn write_page(o: &Path, scene: &Scene, report: &Report) -> Result<()> {
+/// A file that cannot be read or written, a plot that cannot be drawn, a map that cannot be
+/// encoded.
+pub fn write_page(o: &Path, scene: &Scene, report: &Report, surfaces: &Surfaces<'_>) -> Result<()> {
     let viewer = o.join(VIEWER_FILE);
     std::fs::write(&viewer, VIEWER_JS)
         .with_context(|| format!("cannot write {}", viewer.display()))?;
@@ -140,15 +179,151 @@ pub fn write_page(o: &Path, scene: &Scene, report: &Report) -> Result<()> {
         None
     };
     let plots = write_plots(o, report)?;
+    let maps = if glb.is_some() {
+        surface_maps(surfaces)?
+    } else {
+        Vec::new()
+    };
     let html = page_html(
         scene,
         report,
         glb.as_deref(),
+        &maps,
         &pictures(o, scene, report)?,
         &plots,
     );
     let index = o.join("index.html");
     std::fs::write(&index, html).with_context(|| format!("cannot write {}", index.display()))
+}
+
+/// Linear RGB (glTF `COLOR_0`) of an sRGB colour.
+fn linear(c: [f32; 3]) -> [f32; 3] {
+    c.map(|x| {
+        if x <= 0.04045 {
+            x / 12.92
+        } else {
+            ((x + 0.055) / 1.055).powf(2.4)
+        }
+    })
+}
+
+/// Per vertex of a mesh with `n` vertices, the mean of `per_triangle` over its triangles.
+fn vertex_means(n: usize, tris: &[[u32; 3]], per_triangle: &[f64]) -> Vec<f64> {
+    let mut sum = vec![0.0; n];
+    let mut count = vec![0u32; n];
+    for (t, v) in tris.iter().zip(per_triangle) {
+        for &i in t {
+            if let Some(s) = sum.get_mut(i as usize) {
+                *s += v;
+                count[i as usize] += 1;
+            }
+        }
+    }
+    sum.iter()
+        .zip(&count)
+        .map(|(s, &c)| if c > 0 { s / f64::from(c) } else { 0.0 })
+        .collect()
+}
+
+/// Viridis colours (linear RGB) of `values` over `(0, top)`.
+fn colours(values: &[f64], top: f64) -> Vec<[f32; 3]> {
+    values
+        .iter()
+        .map(|&v| linear(ColourMap::Viridis.map(v, (0.0, top))))
+        .collect()
+}
+
+/// A mesh of a still GLB: positions, triangles, per-vertex linear RGB colours (or none for
+/// its plain colour).
+type StillMesh<'a> = (&'a [DVec3], &'a [[u32; 3]], Option<&'a [[f32; 3]]>);
+
+/// A still GLB of the final state: the skin, and the garment when given.
+fn still_glb(skin: StillMesh<'_>, garment: Option<StillMesh<'_>>) -> Result<Vec<u8>> {
+    let skin_frames = [skin.0.to_vec()];
+    let garment_frames = garment.map(|g| [g.0.to_vec()]);
+    let mut glb = GlbAnimation::new(&[0.0]);
+    let skin_mesh = GlbMesh {
+        name: "skin",
+        triangles: skin.1,
+        frames: &skin_frames,
+        colour: Some(SKIN_COLOUR),
+    };
+    glb = match skin.2 {
+        Some(c) => glb.mesh_with_colours(skin_mesh, c),
+        None => glb.mesh(skin_mesh),
+    };
+    if let (Some(g), Some(frames)) = (garment, &garment_frames) {
+        let mesh = GlbMesh {
+            name: "garment 0",
+            triangles: g.1,
+            frames,
+            colour: Some(GARMENT_COLOUR),
+        };
+        glb = match g.2 {
+            Some(c) => glb.mesh_with_colours(mesh, c),
+            None => glb.mesh(mesh),
+        };
+    }
+    Ok(glb.to_bytes()?)
+}
+
+/// The skin's and the garment's linear base colours in the 3-D view (as in `animation.glb`).
+const SKIN_COLOUR: [f32; 4] = [0.85, 0.55, 0.42, 1.0];
+const GARMENT_COLOUR: [f32; 4] = [0.05, 0.15, 0.6, 1.0];
+
+/// The colour maps of the final state: contact pressure (kPa) and garment strain (%) with a
+/// garment, and the skin's indentation (mm). Each colour scale stops at the 99th percentile
+/// of the nonzero values, so one hot vertex does not wash the map out.
+fn surface_maps(s: &Surfaces<'_>) -> Result<Vec<SurfaceMap>> {
+    let top = |v: &[f64], floor: f64| {
+        let nonzero: Vec<f64> = v.iter().copied().filter(|&x| x > 0.0).collect();
+        percentile(&nonzero, 0.99).max(floor)
+    };
+    let mut maps = Vec::new();
+    if let Some((_, pressure)) = s.contact {
+        let kpa: Vec<f64> = pressure.iter().map(|p| p / 1e3).collect();
+        let per_vertex = vertex_means(s.skin.len(), s.skin_tris, &kpa);
+        let hi = top(&per_vertex, 1e-3);
+        maps.push(SurfaceMap {
+            name: "pressure",
+            label: "Contact pressure (kPa)",
+            range: (0.0, hi),
+            unit: "kPa",
+            glb: still_glb((s.skin, s.skin_tris, Some(&colours(&per_vertex, hi))), None)?,
+        });
+    }
+    let indentation: Vec<f64> = s.disp.iter().map(|d| (-d * 1e3).max(0.0)).collect();
+    let hi = top(&indentation, 1e-3);
+    maps.push(SurfaceMap {
+        name: "indentation",
+        label: "Skin indentation (mm)",
+        range: (0.0, hi),
+        unit: "mm",
+        glb: still_glb(
+            (s.skin, s.skin_tris, Some(&colours(&indentation, hi))),
+            None,
+        )?,
+    });
+    if let Some((cloth, _)) = s.contact {
+        let strain: Vec<f64> = cloth
+            .triangle_strains()
+            .iter()
+            .map(|e| 100.0 * e[0].abs().max(e[1].abs()).max(e[2].abs()))
+            .collect();
+        let per_vertex = vertex_means(cloth.x.len(), &cloth.triangles, &strain);
+        let hi = top(&per_vertex, 1e-2);
+        maps.push(SurfaceMap {
+            name: "strain",
+            label: "Garment strain (%)",
+            range: (0.0, hi),
+            unit: "%",
+            glb: still_glb(
+                (s.skin, s.skin_tris, None),
+                Some((&cloth.x, &cloth.triangles, Some(&colours(&per_vertex, hi)))),
+            )?,
+        });
+    }
+    Ok(maps)
 }
 
 /// The PNG maps present in `o` (the final ones, then the `pictures_at` snapshots), each
@@ -408,7 +583,8 @@ const STYLE: &str = "body{font-family:system-ui,sans-serif;margin:0 auto;max-wid
 padding:1em;color:#222}h1{margin:.2em 0}.note{color:#666}\
 model-viewer{width:100%;height:600px;background-color:#f2f2f2;display:block}\
 .controls{display:flex;gap:1em;align-items:center;margin:.5em 0 1.5em}\
-.controls input{flex:1}table{border-collapse:collapse;margin-bottom:1.5em}\
+.controls input{flex:1}.bar{display:inline-block;width:240px;height:14px;\
+margin:0 .5em;vertical-align:middle;border:1px solid #999}table{border-collapse:collapse;margin-bottom:1.5em}\
 td,th{padding:.25em .8em;border-bottom:1px solid #ddd;text-align:left}\
 td.v{text-align:right;font-variant-numeric:tabular-nums}th.group{background:#eee}\
 .grid{display:flex;flex-wrap:wrap;gap:1em}figure{margin:0;max-width:560px}\
@@ -427,23 +603,90 @@ function show() {
   play.textContent = mv.paused ? 'Play' : 'Pause';
 }
 mv.addEventListener('load', () => {
-  if (mv.duration > 0) {
-    scrub.max = mv.duration;
-    scrub.disabled = false;
-    play.disabled = false;
-  }
+  const animated = mv.duration > 0;
+  if (animated) scrub.max = mv.duration;
+  scrub.disabled = !animated;
+  play.disabled = !animated;
   show();
 });
+const map = document.getElementById('map');
+if (map) {
+  const sources = { animation: mv.getAttribute('src') };
+  for (const [key, m] of Object.entries(MAPS)) sources[key] = m.src;
+  map.addEventListener('change', () => {
+    const m = MAPS[map.value];
+    mv.pause();
+    mv.src = sources[map.value];
+    document.getElementById('legend').hidden = !m;
+    if (m) {
+      document.getElementById('legend-lo').textContent = m.lo;
+      document.getElementById('legend-hi').textContent = m.hi;
+      document.getElementById('legend-unit').textContent = m.unit;
+    }
+  });
+}
 play.addEventListener('click', () => { if (mv.paused) mv.play(); else mv.pause(); show(); });
 scrub.addEventListener('input', () => { mv.pause(); mv.currentTime = Number(scrub.value); show(); });
 (function tick() { if (mv.loaded && !mv.paused) show(); requestAnimationFrame(tick); })();
 "#;
+
+/// The switch between the animation and the colour maps, its legend, and the maps' GLBs as
+/// a script constant `MAPS`.
+fn map_switch(maps: &[SurfaceMap]) -> String {
+    let stops: Vec<String> = (0..=10)
+        .map(|i| {
+            let [r, g, b] = ColourMap::Viridis
+                .sample(i as f32 / 10.0)
+                .map(|c| (c * 255.0).round() as u8);
+            format!("#{r:02x}{g:02x}{b:02x}")
+        })
+        .collect();
+    let mut h = String::from(
+        "<div class=\"controls\"><label>Show <select id=\"map\">\
+         <option value=\"animation\">the animation</option>",
+    );
+    for m in maps {
+        let _ = write!(
+            h,
+            "<option value=\"{}\">the end state: {}</option>",
+            m.name, m.label
+        );
+    }
+    let _ = writeln!(
+        h,
+        "</select></label><span id=\"legend\" hidden><span id=\"legend-lo\"></span>\
+         <span class=\"bar\" style=\"background:linear-gradient(to right,{})\"></span>\
+         <span id=\"legend-hi\"></span> <span id=\"legend-unit\"></span></span></div>",
+        stops.join(",")
+    );
+    let table: serde_json::Map<String, serde_json::Value> = maps
+        .iter()
+        .map(|m| {
+            (
+                m.name.to_owned(),
+                serde_json::json!({
+                    "src": format!("data:model/gltf-binary;base64,{}", BASE64.encode(&m.glb)),
+                    "lo": sig3(m.range.0),
+                    "hi": sig3(m.range.1),
+                    "unit": m.unit,
+                }),
+            )
+        })
+        .collect();
+    let _ = writeln!(
+        h,
+        "<script>const MAPS = {};</script>",
+        serde_json::Value::Object(table)
+    );
+    h
+}
 
 /// The page's HTML.
 fn page_html(
     scene: &Scene,
     report: &Report,
     glb: Option<&[u8]>,
+    maps: &[SurfaceMap],
     pictures: &[(String, Vec<u8>)],
     plots: &[(&str, String)],
 ) -> String {
@@ -470,11 +713,15 @@ fn page_html(
     }
     h.push_str("<h2>Animation</h2>\n");
     if let Some(glb) = glb {
+        if !maps.is_empty() {
+            h.push_str(&map_switch(maps));
+        }
         let _ = write!(
             h,
             "<model-viewer id=\"view\" alt=\"{name}: the figure and garment\" camera-controls \
              animation-name=\"{ANIMATION_NAME}\" interaction-prompt=\"none\" shadow-intensity=\"0\" \
-             src=\"data:model/gltf-binary;base64,{}\"></model-viewer>\n\
+             src=\"data:model/gltf-binary;base64,{}\">\
+             <div slot=\"progress-bar\"></div></model-viewer>\n\
              <div class=\"controls\"><button id=\"play\" disabled>Play</button>\
              <input id=\"scrub\" type=\"range\" min=\"0\" max=\"1\" step=\"0.001\" value=\"0\" \
              disabled aria-label=\"time\"><span id=\"time\"></span></div>\n\

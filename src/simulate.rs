@@ -374,7 +374,13 @@ pub fn run(
         }
         .write(o)?;
         if !opts.no_pictures {
-            crate::page::write_page(o, scene, &report)?;
+            let surfaces = crate::page::Surfaces {
+                skin: &skin_now,
+                skin_tris: &skin_tris,
+                disp: &disp,
+                contact: Some((&cloth, &pressure)),
+            };
+            crate::page::write_page(o, scene, &report, &surfaces)?;
         }
     }
     Ok(report)

@@ -79,8 +79,9 @@ fn assert_valid_glb(glb: &Path) {
 }
 
 /// A coupled run's page: the files beside it, its content, and in headless chromium the
-/// model loads and is drawn, play and the scrubber move the animation, the table and the plots
-/// are there, and the console stays clean.
+/// model loads and is drawn, play and the scrubber move the animation, each colour map loads,
+/// changes the picture and shows its legend, the table and the plots are there, and the
+/// console stays clean.
 #[test]
 fn coupled_run_page_works_in_chromium() {
     let out = run_scene("scenes/human-arm-raise-bracelet.ron", 30, "page-coupled");
@@ -105,6 +106,12 @@ fn coupled_run_page_works_in_chromium() {
         );
     }
     assert!(html.matches("data:image/png;base64,").count() >= 4);
+    for map in ["pressure", "indentation", "strain"] {
+        assert!(
+            html.contains(&format!("<option value=\"{map}\">")),
+            "no {map} map"
+        );
+    }
     assert_valid_glb(&out.join("animation.glb"));
 
     if !browser_available() {
@@ -139,4 +146,6 @@ fn bare_run_page_has_no_contact() {
     assert!(out.join("plots/volume.svg").is_file());
     assert!(!out.join("plots/pressure.svg").exists());
     assert!(!html.contains("Peak pressure"));
+    assert!(html.contains("<option value=\"indentation\">"));
+    assert!(!html.contains("<option value=\"pressure\">"));
 }
