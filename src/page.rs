@@ -598,7 +598,9 @@ const play = document.getElementById('play');
 const scrub = document.getElementById('scrub');
 const time = document.getElementById('time');
 function show() {
-  time.textContent = mv.currentTime.toFixed(2) + ' / ' + mv.duration.toFixed(2) + ' s';
+  time.textContent = mv.duration > 0
+    ? mv.currentTime.toFixed(2) + ' / ' + mv.duration.toFixed(2) + ' s'
+    : 'the end state';
   scrub.value = mv.currentTime;
   play.textContent = mv.paused ? 'Play' : 'Pause';
 }
@@ -711,7 +713,7 @@ fn page_html(
     for n in notes {
         let _ = writeln!(h, "<p class=\"note\">{n}</p>");
     }
-    h.push_str("<h2>Animation</h2>\n");
+    h.push_str("<h2>3-D view</h2>\n");
     if let Some(glb) = glb {
         if !maps.is_empty() {
             h.push_str(&map_switch(maps));

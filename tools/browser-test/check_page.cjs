@@ -239,12 +239,16 @@ async function main() {
       return { rows: rows.length, has_kpa: rows.some((r) => r.includes('kPa')) };
     });
     check('the figures table is there, with units', table.rows >= 10 && table.has_kpa, table);
-    const plots = await page.evaluate(() =>
-      [...document.querySelectorAll('#plots svg')].map((s) => s.querySelectorAll('polyline').length),
-    );
-    check('the SVG plots are there, each with a line', plots.length >= 1 && plots.every((n) => n > 0), {
+    // A still figure has no per-step series: its page says so instead of plotting.
+    const plots = await page.evaluate(() => ({
+      lines: [...document.querySelectorAll('#plots svg')].map((s) => s.querySelectorAll('polyline').length),
+      still: document.body.textContent.includes('A still figure: no per-step series.'),
+    }));
+    check(
+      'the SVG plots are there, each with a line',
+      plots.still ? plots.lines.length === 0 : plots.lines.length >= 1 && plots.lines.every((n) => n > 0),
       plots,
-    });
+    );
     const maps = await page.evaluate(() =>
       [...document.querySelectorAll('#maps img')].map((i) => i.complete && i.naturalWidth > 0),
     );
