@@ -182,6 +182,15 @@ pub fn run_bare(
             rigid: None,
         }
         .write(o)?;
+        if !opts.no_pictures {
+            let surfaces = crate::page::Surfaces {
+                skin: &skin_now,
+                skin_tris: &skin_tris,
+                disp: &disp,
+                contact: None,
+            };
+            crate::page::write_page(o, scene, &report, &surfaces)?;
+        }
     }
     Ok(report)
 }

@@ -52,6 +52,7 @@ pub mod landmarks;
 pub mod motion;
 pub mod output_dir;
 pub mod outputs;
+pub mod page;
 pub mod report;
 pub mod scene;
 pub mod section;

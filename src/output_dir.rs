@@ -51,6 +51,8 @@ pub const OUTPUT_FILES: &[&str] = &[
     "garment_rigid.png",
     "garment_sink.png",
     "animation.glb",
+    "index.html",
+    crate::page::VIEWER_FILE,
 ];
 
 /// Whether `name` is a file a run writes into its folder: one of [`OUTPUT_FILES`], a
@@ -66,6 +68,11 @@ pub fn is_output_name(name: &str) -> bool {
         || is_temporary(name)
 }
 
+/// Whether `name` is a file a run writes into `plots/`.
+fn is_plot_name(name: &str) -> bool {
+    name.ends_with(".svg") || is_temporary(name)
+}
+
 /// Whether `name` is a file a run writes into `frames/`.
 fn is_frame_name(name: &str) -> bool {
     (name.starts_with("skin_") || name.starts_with("garment_")) && name.ends_with(".obj")
@@ -77,30 +84,36 @@ fn is_temporary(name: &str) -> bool {
     name.starts_with('.') && name.contains(".tmp-")
 }
 
-/// Readies `o` for a run: creates it and `o/frames`, replaces a symlink at `o/frames` by a
-/// real folder, and removes the files an earlier run wrote there ([`is_output_name`], and the
-/// frames), so that the folder never shows an earlier run's report or pictures as this one's.
-/// Other files are left alone.
+/// Readies `o` for a run: creates it and its subfolders `frames` and `plots`, replaces a
+/// symlink at either by a real folder, and removes the files an earlier run wrote there
+/// ([`is_output_name`], the frames, the plots), so that the folder never shows an earlier
+/// run's report or pictures as this one's. Other files are left alone.
 ///
 /// # Errors
 /// A folder that cannot be created or read, an output that cannot be removed, or `frames`
 /// being a file.
 pub fn prepare(o: &Path) -> Result<()> {
     std::fs::create_dir_all(o).with_context(|| format!("cannot create {}", o.display()))?;
-    let frames = o.join("frames");
-    match std::fs::symlink_metadata(&frames) {
-        Ok(m) if m.file_type().is_symlink() => std::fs::remove_file(&frames)
-            .with_context(|| format!("cannot replace the symlink {}", frames.display()))?,
-        Ok(m) if !m.is_dir() => bail!(
-            "{} is a file; the frames go into a folder of that name",
-            frames.display()
-        ),
-        _ => {}
-    }
-    std::fs::create_dir_all(&frames)
-        .with_context(|| format!("cannot create {}", frames.display()))?;
     remove_matching(o, is_output_name)?;
-    remove_matching(&frames, is_frame_name)
+    for (sub, what, matches) in [
+        ("frames", "frames", is_frame_name as fn(&str) -> bool),
+        ("plots", "plots", is_plot_name),
+    ] {
+        let dir = o.join(sub);
+        match std::fs::symlink_metadata(&dir) {
+            Ok(m) if m.file_type().is_symlink() => std::fs::remove_file(&dir)
+                .with_context(|| format!("cannot replace the symlink {}", dir.display()))?,
+            Ok(m) if !m.is_dir() => bail!(
+                "{} is a file; the {what} go into a folder of that name",
+                dir.display()
+            ),
+            _ => {}
+        }
+        std::fs::create_dir_all(&dir)
+            .with_context(|| format!("cannot create {}", dir.display()))?;
+        remove_matching(&dir, matches)?;
+    }
+    Ok(())
 }
 
 /// Removes the files (or symlinks) in `dir` whose name `matches`.

@@ -421,6 +421,15 @@ fn run_coupled(
             }),
         }
         .write(o)?;
+        if !opts.no_pictures {
+            let surfaces = crate::page::Surfaces {
+                skin: &skin_now,
+                skin_tris: &skin_tris,
+                disp: &disp,
+                contact: Some((&cloth, &pressure)),
+            };
+            crate::page::write_page(o, scene, &report, &surfaces)?;
+        }
     }
     Ok(report)
 }

@@ -475,6 +475,9 @@ fn symlinks_in_the_output_folder_are_not_followed() {
     std::os::unix::fs::symlink(elsewhere.join("precious.txt"), out.join("tissue.vtu"))
         .expect("link");
     std::os::unix::fs::symlink(&elsewhere, out.join("frames")).expect("link");
+    std::os::unix::fs::symlink(&elsewhere, out.join("plots")).expect("link");
+    std::os::unix::fs::symlink(elsewhere.join("precious.txt"), out.join("index.html"))
+        .expect("link");
     let scene = d.join("s.ron");
     std::fs::write(&scene, small_scene("links", 2)).expect("write");
     let o = snug()
@@ -492,10 +495,11 @@ fn symlinks_in_the_output_folder_are_not_followed() {
         Some("keep")
     );
     assert_eq!(files_under(&elsewhere), vec![PathBuf::from("precious.txt")]);
-    for f in ["report.json", "tissue.vtu", "frames"] {
+    for f in ["report.json", "tissue.vtu", "frames", "plots", "index.html"] {
         assert!(!out.join(f).is_symlink(), "{f} is still a symlink");
     }
     assert!(out.join("frames/skin_00002.obj").is_file());
+    assert!(out.join("index.html").is_file() && out.join("plots").is_dir());
     let _ = std::fs::remove_dir_all(&d);
 }
 
