@@ -526,6 +526,18 @@ fn figures(report: &Report) -> Vec<(&'static str, Vec<Row>)> {
         if let Some(s) = g.mean_sink_m {
             rows.push(("Mean sink below the unloaded skin", mm(s), "mm"));
         }
+        if let Some(s) = &g.slip {
+            rows.push((
+                "Slip over the body since its fit-in, net",
+                mm(s.net_m),
+                "mm",
+            ));
+            rows.push((
+                "Slip over the body since its fit-in, mean",
+                mm(s.mean_m),
+                "mm",
+            ));
+        }
         groups.push(("Garment", rows));
     }
     let s = &r.skin;

@@ -87,6 +87,7 @@ fn coupled_run_page_works_in_chromium() {
     let out = run_scene("scenes/human-arm-raise-bracelet.ron", 30, "page-coupled");
     let html = std::fs::read_to_string(out.join("index.html")).expect("index.html");
     assert!(html.contains("<title>human-arm-raise-bracelet</title>"));
+    assert!(html.contains("Slip over the body since its fit-in, net"));
     assert!(html.contains("src=\"data:model/gltf-binary;base64,"));
     assert!(html.contains("<script src=\"model-viewer-umd.min.js\"></script>"));
     assert!(out.join("model-viewer-umd.min.js").is_file());
