@@ -6,6 +6,7 @@ use crate::scene::{BodyShape, Scene, SolverSpec};
 use anyhow::{Context, Result};
 use glam::DVec3;
 use skin_sim::layers::MorphTargets;
+use skin_sim::orientation::check_orientation;
 use skin_sim::{SkinBody, TetLayerBuilder};
 use snug_numerics::implicit::LinearSolver;
 
@@ -30,6 +31,14 @@ pub fn build_figure(scene: &Scene) -> Result<(SkinBody, Option<FigureMotion>)> {
                 skin: read_mesh(skin).context("in `body.shape`")?,
                 anchored: Vec::new(),
             };
+            // an inside-out or open file is named before the targets are compared
+            for (m, p) in [
+                (&t.skeleton, skeleton),
+                (&t.muscle, muscle),
+                (&t.skin, skin),
+            ] {
+                check_orientation(m, p).context("in `body.shape`")?;
+            }
             t.check_topology([skeleton, muscle, skin].map(|p| p.to_path_buf()))
                 .context("in `body.shape`")?;
             t

@@ -703,3 +703,102 @@ fn sigterm_stops_a_run_with_its_outputs_written() {
     assert!(temporary.is_empty(), "{temporary:?}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// `src` with every face's winding reversed (`f a b c` → `f a c b`).
+fn reversed_obj(src: &Path) -> String {
+    std::fs::read_to_string(src)
+        .expect("obj")
+        .lines()
+        .map(|l| match l.strip_prefix("f ") {
+            Some(f) => {
+                let v: Vec<&str> = f.split_whitespace().collect();
+                format!("f {} {} {}\n", v[0], v[2], v[1])
+            }
+            None => format!("{l}\n"),
+        })
+        .collect()
+}
+
+/// A body whose OBJ surfaces are wound inward is refused by `snug check` and `snug run`,
+/// naming the file; so is one with a few triangles wound against their neighbours.
+#[test]
+fn an_inside_out_body_is_refused() {
+    let d = tmp("inside-out");
+    std::fs::create_dir_all(&d).expect("dir");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let female = root.join("assets/makehuman/female");
+    let scene = std::fs::read_to_string(root.join("scenes/human-bracelet.ron")).expect("scene");
+    let layers = ["layer1", "layer2", "skin"];
+    let with = |reversed: &[&str]| -> PathBuf {
+        let mut s = scene.clone();
+        for l in layers {
+            let from = format!("\"../assets/makehuman/female/{l}.obj\"");
+            let to = if reversed.contains(&l) {
+                let p = d.join(format!("{l}-reversed.obj"));
+                std::fs::write(&p, reversed_obj(&female.join(format!("{l}.obj")))).expect("obj");
+                p
+            } else {
+                female.join(format!("{l}.obj"))
+            };
+            s = s.replace(&from, &format!("{:?}", to.display().to_string()));
+        }
+        let p = d.join(format!("scene-{}.ron", reversed.join("-")));
+        std::fs::write(&p, s).expect("scene");
+        p
+    };
+    for (reversed, named) in [
+        (&layers[..], "layer1-reversed.obj"),
+        (&["skin"][..], "skin-reversed.obj"),
+    ] {
+        let scene = with(reversed);
+        let out = d.join("out").display().to_string();
+        for args in [
+            vec!["check"],
+            vec!["run", "--quiet", "--steps", "1", "--out", &out],
+        ] {
+            let o = snug().args(&args).arg(&scene).output().expect("run snug");
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(
+                !o.status.success() && err.contains("inside out") && err.contains(named),
+                "{args:?} {reversed:?}: {err}"
+            );
+        }
+    }
+    // three faces of the skin wound the wrong way: counted, and the first one named
+    let mut text = String::new();
+    let mut faces = 0;
+    for l in std::fs::read_to_string(female.join("skin.obj"))
+        .expect("obj")
+        .lines()
+    {
+        if let Some(f) = l.strip_prefix("f ") {
+            faces += 1;
+            if [10, 20, 30].contains(&faces) {
+                let v: Vec<&str> = f.split_whitespace().collect();
+                text += &format!("f {} {} {}\n", v[0], v[2], v[1]);
+                continue;
+            }
+        }
+        text += &format!("{l}\n");
+    }
+    let mixed = d.join("skin-mixed.obj");
+    std::fs::write(&mixed, text).expect("obj");
+    let s = scene
+        .replace(
+            "\"../assets/makehuman/female/skin.obj\"",
+            &format!("{:?}", mixed.display().to_string()),
+        )
+        .replace("\"../", &format!("\"{}/", root.display()));
+    let p = d.join("scene-mixed.ron");
+    std::fs::write(&p, s).expect("scene");
+    let o = snug().arg("check").arg(&p).output().expect("run snug");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success()
+            && err.contains("skin-mixed.obj")
+            && err.contains("3 of 26756 triangles are wound against their neighbours")
+            && err.contains("triangle 9"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}

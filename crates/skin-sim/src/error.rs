@@ -18,6 +18,46 @@ pub enum SkinError {
         /// What differs.
         detail: String,
     },
+    /// A surface read from a file is not closed: an edge with one triangle, or more than two.
+    #[error(
+        "{path}: the surface is not closed: {boundary} edges have only one triangle and {non_manifold} more than two (first: the edge between vertices {edge:?}, 0-based); the body's surfaces must be closed"
+    )]
+    OpenSurface {
+        /// The file.
+        path: PathBuf,
+        /// Edges with one triangle.
+        boundary: usize,
+        /// Edges with more than two.
+        non_manifold: usize,
+        /// The lowest such edge, vertex indices.
+        edge: (u32, u32),
+    },
+    /// Triangles of a surface read from a file are wound against their neighbours.
+    #[error(
+        "{path}: mixed orientation: {wrong} of {triangles} triangles are wound against their neighbours (first: triangle {first}, 0-based); wind every face counter-clockwise seen from outside"
+    )]
+    MixedOrientation {
+        /// The file.
+        path: PathBuf,
+        /// Triangles wound against the majority of their connected piece.
+        wrong: usize,
+        /// Triangles in the surface.
+        triangles: usize,
+        /// The lowest-numbered of them.
+        first: usize,
+    },
+    /// A closed surface read from a file is wound inward (negative signed volume).
+    #[error(
+        "{path}: the surface is inside out: its {triangles} triangles enclose a signed volume of {volume:.4e} m³ (negative: every face is wound clockwise seen from outside); reverse the vertex order of every face (`f a b c` → `f a c b`)"
+    )]
+    InsideOut {
+        /// The file.
+        path: PathBuf,
+        /// The signed volume of the piece, m³.
+        volume: f64,
+        /// Triangles of the piece.
+        triangles: usize,
+    },
     /// A surface triangle has (near) zero area.
     #[error(
         "surface triangle {triangle} (vertices {vertices:?}) is degenerate (area {area:.3e} m²); remove or repair it"

@@ -35,6 +35,7 @@ pub mod forces;
 pub mod joint_projection;
 pub mod layers;
 pub mod material;
+pub mod orientation;
 pub mod partition;
 pub mod refine;
 
