@@ -98,6 +98,10 @@ pub fn run_bare(
         let st = body
             .step(scene.dt)
             .with_context(|| format!("at step {k} (t = {t_end:.3} s)"))?;
+        let at = crate::guard::StepAt { step: k, t: t_end };
+        let extremes = coupling::StateExtremes::of_motion(&body.x, &body.v);
+        crate::guard::check_extremes("tissue", &extremes, 0.0, at)?;
+        crate::guard::check_volume(st.volume, v0, at)?;
         let far = body
             .x
             .iter()

@@ -47,6 +47,7 @@ pub mod bare;
 pub mod body;
 pub mod fit;
 pub mod garment;
+pub mod guard;
 pub mod input;
 pub mod landmarks;
 pub mod motion;

@@ -191,6 +191,12 @@ fn run_coupled(
         let st = stepper
             .step(scene.dt)
             .with_context(|| format!("at step {k} (t = {t_end:.3} s)"))?;
+        let at = crate::guard::StepAt { step: k, t: t_end };
+        crate::guard::check_extremes("garment", &st.cloth_extremes, thickness, at)?;
+        if !opts.no_skin {
+            crate::guard::check_extremes("tissue", &st.skin_extremes, 0.0, at)?;
+            crate::guard::check_volume(st.skin_volume, v0, at)?;
+        }
         if k == slip_from {
             map_slip(&mut stepper, k)?;
         }

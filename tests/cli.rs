@@ -802,3 +802,50 @@ fn an_inside_out_body_is_refused() {
     );
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// A garment whose solver is starved (one CG iteration a step) blows up; the run stops at the
+/// step where the strain passes its bound, says so, keeps the frames before it and writes a
+/// failed report.
+#[test]
+fn a_blow_up_stops_the_run_with_what_and_when() {
+    let d = tmp("blow-up");
+    let out = d.join("out");
+    std::fs::create_dir_all(&d).expect("dir");
+    let scene = d.join("s.ron");
+    let text = small_scene("starved", 40).replacen(
+        "solver: Cholesky,",
+        "solver: Cg((tolerance: 1e-6, max_iterations: 1, absolute_tolerance: 0.0)),",
+        1,
+    );
+    assert!(text.contains("max_iterations: 1"));
+    std::fs::write(&scene, text).expect("write");
+    let o = snug()
+        .args(["run", "--quiet"])
+        .arg(&scene)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("run snug");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success()
+            && err.contains("the garment blew up at step 10 (t = 0.167 s)")
+            && err.contains("strain")
+            && err.contains("at triangle"),
+        "{err}"
+    );
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report"))
+            .expect("json");
+    let status = rep["status"].as_str().unwrap_or("");
+    assert!(
+        status.starts_with("failed: ") && status.contains("blew up"),
+        "{rep}"
+    );
+    for k in [0, 2, 4, 6, 8] {
+        let f = out.join(format!("frames/garment_{k:05}.obj"));
+        assert!(f.is_file(), "{} missing", f.display());
+    }
+    assert!(!out.join("frames/garment_00010.obj").exists());
+    let _ = std::fs::remove_dir_all(&d);
+}

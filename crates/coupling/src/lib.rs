@@ -29,8 +29,10 @@
 
 pub mod dph;
 pub mod exchange;
+pub mod extremes;
 pub mod stepper;
 
 pub use dph::{Dph, PrismBand, SurfaceHit};
 pub use exchange::{ContactParams, ExchangeScratch, ExchangeStats};
+pub use extremes::{Extreme, StateExtremes};
 pub use stepper::{CoupledStepStats, CoupledStepper, CouplingError};

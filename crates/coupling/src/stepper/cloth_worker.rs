@@ -4,6 +4,7 @@
 //! solve holds.
 
 use super::{ClothCmd, ClothReply, in_pool};
+use crate::StateExtremes;
 use crate::dph::{Dph, SurfaceHit};
 use crate::exchange::{
     ClothForces, ClothSide, ContactParams, ExchangeScratch, SkinSurface, contact_reactions,
@@ -84,7 +85,7 @@ pub(super) fn cloth_worker(
                     friction: if fitting { 0.0 } else { params.friction },
                     ..params
                 };
-                let (stats, penetration) = in_pool(|| {
+                let (stats, penetration, extremes) = in_pool(|| {
                     let stats = exchange(
                         &dph,
                         &mut surface,
@@ -121,6 +122,9 @@ pub(super) fn cloth_worker(
                         &mut cloth_load,
                     );
                     let penetration = max_penetration_after(&dph, &cloth.x, &mut scratch);
+                    let mut extremes = StateExtremes::of_motion(&cloth.x, &cloth.v);
+                    extremes.add_strains(&cloth.x, &triangles, &strains);
+                    extremes.add_penetration(&cloth.x, &scratch.vertex_hits);
                     if params.static_friction {
                         sticking_contacts(
                             &StickInputs {
@@ -154,7 +158,7 @@ pub(super) fn cloth_worker(
                             &mut holds,
                         );
                     }
-                    (stats, penetration)
+                    (stats, penetration, extremes)
                 });
                 let _ = tx.send(ClothReply::Exchanged {
                     dph,
@@ -162,6 +166,7 @@ pub(super) fn cloth_worker(
                     stats: Box::new(stats),
                     penetration,
                     seconds: t0.elapsed().as_secs_f64(),
+                    extremes,
                 });
             }
             ClothCmd::Snapshot => {

@@ -78,6 +78,10 @@ pub struct CoupledStepStats {
     /// Positions after this step of the tissue vertices given to [`CoupledStepper::watch`],
     /// in that order, m.
     pub watched: Vec<DVec3>,
+    /// The cloth's extremes after the exchange (speed, strain, penetration, non-finite).
+    pub cloth_extremes: crate::StateExtremes,
+    /// The tissue's extremes after its step (speed, non-finite).
+    pub skin_extremes: crate::StateExtremes,
 }
 
 enum SkinCmd {
@@ -99,6 +103,7 @@ enum SkinReply {
         refit_seconds: f64,
         volume: f64,
         watched: Vec<DVec3>,
+        extremes: crate::StateExtremes,
     },
     Snapshot(Vec<DVec3>),
     Finished(Box<SkinBody>),
@@ -122,6 +127,7 @@ enum ClothReply {
         stats: Box<crate::exchange::ExchangeStats>,
         penetration: f64,
         seconds: f64,
+        extremes: crate::StateExtremes,
     },
     Snapshot(Vec<DVec3>),
     Finished(Box<Cloth>),
@@ -319,8 +325,10 @@ impl CoupledStepper {
                 refit_seconds,
                 volume,
                 watched,
+                extremes,
             } => {
                 out.watched = watched;
+                out.skin_extremes = extremes;
                 out.forces_integrator_seconds += stats.forces_integrator_seconds;
                 out.geometric_constraint_seconds += stats.geometric_constraint_seconds;
                 out.skin_solver_iterations = stats.solver_iterations;
@@ -364,7 +372,9 @@ impl CoupledStepper {
                 stats,
                 penetration,
                 seconds,
+                extremes,
             } => {
+                out.cloth_extremes = extremes;
                 out.collision_seconds += seconds;
                 out.exchange_seconds = seconds;
                 out.contacts = stats.contacts;

@@ -133,7 +133,9 @@ pub(super) fn skin_worker(
                     }));
                     return;
                 };
+                let extremes = crate::StateExtremes::of_motion(&body.x, &body.v);
                 let _ = tx.send(SkinReply::Stepped {
+                    extremes,
                     watched,
                     dph: d,
                     surface: SkinSurface {
