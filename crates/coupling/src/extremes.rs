@@ -61,8 +61,12 @@ impl StateExtremes {
     /// strains (a non-finite strain counts as infinite).
     pub fn add_strains(&mut self, x: &[DVec3], triangles: &[[u32; 3]], strains: &[[f64; 3]]) {
         for (t, (tri, e)) in triangles.iter().zip(strains).enumerate() {
-            let s = e[0].max(e[1]);
-            let s = if s.is_nan() { f64::INFINITY } else { s };
+            // `f64::max` would drop a NaN
+            let s = if e[0].is_nan() || e[1].is_nan() {
+                f64::INFINITY
+            } else {
+                e[0].max(e[1])
+            };
             self.strain.keep(s, t, || {
                 tri.iter().map(|&i| x[i as usize]).sum::<DVec3>() / 3.0
             });
