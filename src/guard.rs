@@ -86,7 +86,7 @@ pub fn check_extremes(engine: &str, e: &StateExtremes, thickness: f64, at: StepA
 /// A non-finite volume, or one changed by more than [`MAX_VOLUME_CHANGE`].
 pub fn check_volume(volume: f64, v0: f64, at: StepAt) -> Result<()> {
     let change = (volume - v0) / v0;
-    if !(change.abs() <= MAX_VOLUME_CHANGE) {
+    if change.is_nan() || change.abs() > MAX_VOLUME_CHANGE {
         bail!(
             "the tissue blew up at step {} (t = {:.3} s): its volume changed by {:+.3e} % \
              ({volume:.4e} m³ against {v0:.4e} m³ at rest), beyond the bound of ±{:.0} %; \
@@ -127,7 +127,7 @@ mod tests {
             },
             non_finite: None,
         };
-        check_extremes("garment", &ok, 0.001, AT).unwrap();
+        assert!(check_extremes("garment", &ok, 0.001, AT).is_ok());
         let far = Extreme {
             value: 1e9,
             index: 42,
@@ -161,15 +161,19 @@ mod tests {
             ),
         ] {
             let m = check_extremes("garment", &e, 0.001, AT)
-                .unwrap_err()
-                .to_string();
+                .err()
+                .map(|e| e.to_string())
+                .unwrap_or_default();
             assert!(
                 m.contains(says) && m.contains("at step 7 (t = 0.070 s)"),
                 "{m}"
             );
         }
-        check_volume(1.1, 1.0, AT).unwrap();
-        let m = check_volume(0.7, 1.0, AT).unwrap_err().to_string();
+        assert!(check_volume(1.1, 1.0, AT).is_ok());
+        let m = check_volume(0.7, 1.0, AT)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
         assert!(m.contains("-3.000e1 %") && m.contains("step 7"), "{m}");
         assert!(check_volume(f64::NAN, 1.0, AT).is_err());
     }

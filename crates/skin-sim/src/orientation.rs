@@ -138,7 +138,7 @@ pub fn check_orientation(mesh: &TriMesh, path: &Path) -> Result<(), SkinError> {
                 a.dot(b.cross(c)) / 6.0
             })
             .sum();
-        if !(volume > 0.0) {
+        if volume.is_nan() || volume <= 0.0 {
             return Err(SkinError::InsideOut {
                 path: path.to_path_buf(),
                 volume,
@@ -194,12 +194,14 @@ mod tests {
 
     #[test]
     fn outward_cube_passes() {
-        check_orientation(&cube(), Path::new("cube.obj")).unwrap();
+        assert!(check_orientation(&cube(), Path::new("cube.obj")).is_ok());
     }
 
     #[test]
     fn reversed_cube_is_inside_out() {
-        let e = check_orientation(&reversed(cube()), Path::new("cube.obj")).unwrap_err();
+        let Err(e) = check_orientation(&reversed(cube()), Path::new("cube.obj")) else {
+            panic!("accepted")
+        };
         match &e {
             SkinError::InsideOut {
                 volume, triangles, ..
@@ -217,7 +219,9 @@ mod tests {
         let mut m = cube();
         m.triangles[3].swap(1, 2);
         m.triangles[7].swap(1, 2);
-        let e = check_orientation(&m, Path::new("cube.obj")).unwrap_err();
+        let Err(e) = check_orientation(&m, Path::new("cube.obj")) else {
+            panic!("accepted")
+        };
         match e {
             SkinError::MixedOrientation {
                 wrong,
@@ -233,7 +237,9 @@ mod tests {
     fn a_missing_triangle_opens_the_surface() {
         let mut m = cube();
         m.triangles.remove(5);
-        let e = check_orientation(&m, Path::new("cube.obj")).unwrap_err();
+        let Err(e) = check_orientation(&m, Path::new("cube.obj")) else {
+            panic!("accepted")
+        };
         match e {
             SkinError::OpenSurface {
                 boundary,

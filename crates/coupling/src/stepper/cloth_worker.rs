@@ -166,7 +166,7 @@ pub(super) fn cloth_worker(
                     stats: Box::new(stats),
                     penetration,
                     seconds: t0.elapsed().as_secs_f64(),
-                    extremes,
+                    extremes: Box::new(extremes),
                 });
             }
             ClothCmd::Snapshot => {

@@ -103,7 +103,7 @@ enum SkinReply {
         refit_seconds: f64,
         volume: f64,
         watched: Vec<DVec3>,
-        extremes: crate::StateExtremes,
+        extremes: Box<crate::StateExtremes>,
     },
     Snapshot(Vec<DVec3>),
     Finished(Box<SkinBody>),
@@ -127,7 +127,7 @@ enum ClothReply {
         stats: Box<crate::exchange::ExchangeStats>,
         penetration: f64,
         seconds: f64,
-        extremes: crate::StateExtremes,
+        extremes: Box<crate::StateExtremes>,
     },
     Snapshot(Vec<DVec3>),
     Finished(Box<Cloth>),
@@ -328,7 +328,7 @@ impl CoupledStepper {
                 extremes,
             } => {
                 out.watched = watched;
-                out.skin_extremes = extremes;
+                out.skin_extremes = *extremes;
                 out.forces_integrator_seconds += stats.forces_integrator_seconds;
                 out.geometric_constraint_seconds += stats.geometric_constraint_seconds;
                 out.skin_solver_iterations = stats.solver_iterations;
@@ -374,7 +374,7 @@ impl CoupledStepper {
                 seconds,
                 extremes,
             } => {
-                out.cloth_extremes = extremes;
+                out.cloth_extremes = *extremes;
                 out.collision_seconds += seconds;
                 out.exchange_seconds = seconds;
                 out.contacts = stats.contacts;

@@ -135,7 +135,7 @@ pub(super) fn skin_worker(
                 };
                 let extremes = crate::StateExtremes::of_motion(&body.x, &body.v);
                 let _ = tx.send(SkinReply::Stepped {
-                    extremes,
+                    extremes: Box::new(extremes),
                     watched,
                     dph: d,
                     surface: SkinSurface {
