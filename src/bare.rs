@@ -38,6 +38,8 @@ pub fn run_bare(
     if opts.no_skin {
         bail!("`--no-skin` needs a garment: a rigid figure without one has nothing to simulate");
     }
+    let memory = crate::memory::estimate(scene)?;
+    crate::memory::check_fits(&memory)?;
     let (mut body, figure) = build_figure(scene)?;
     let Some(mut figure) = figure else {
         bail!("a scene without a `garment` needs a `motion` (and `body.rig`)");
@@ -60,6 +62,7 @@ pub fn run_bare(
         dt: scene.dt,
         tets: body.mesh.tets.len(),
         skin_vertices: ids.len(),
+        estimated_memory_mb: memory.mb(),
         repair: Some(body.mesh.repair.clone()),
         ..Report::default()
     };
@@ -170,6 +173,7 @@ pub fn run_bare(
     let skin_now = skin_surface(&body, &body.x);
     let disp = normal_displacement(&skin_now, &skin_rest, &skin_tris);
     report.skin = skin_report(scene, &skin_now, &skin_rest, &skin_bind, &disp, &counters);
+    report.peak_memory_mb = crate::memory::peak_resident_mb();
     if let Some(o) = out {
         OutputSet {
             scene,

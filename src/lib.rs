@@ -50,6 +50,7 @@ pub mod garment;
 pub mod guard;
 pub mod input;
 pub mod landmarks;
+pub mod memory;
 pub mod motion;
 pub mod output_dir;
 pub mod outputs;

@@ -120,6 +120,8 @@ fn real_main() -> Result<std::process::ExitCode> {
         }) => run_scene(scene, out, steps, no_skin, quiet, stop),
         Some(Command::Check { scene }) => {
             let s = Scene::load(&scene)?;
+            let memory = snug::memory::estimate(&s)?;
+            snug::memory::check_fits(&memory)?;
             let (body, figure) = body::build_figure(&s)?;
             let (cloth_n, fit, shell) = if s.garment.is_some() {
                 let (cloth, fit, shell) = garment::build_cloth_fitted(&s, &body)?;
@@ -135,6 +137,7 @@ fn real_main() -> Result<std::process::ExitCode> {
                 body.free_vertex_count(),
                 cloth_n
             );
+            say!("estimated peak memory: {:.0} MB", memory.mb());
             if let Some(f) = &figure {
                 say!(
                     "motion: bound to the rig; the worst sampled pose's skinned rest inverts {} \

@@ -49,6 +49,11 @@ pub struct Report {
     /// How the run ended: `"complete"`, `"interrupted"` (as `interrupted`) or
     /// `"failed: <reason>"` (then the report holds only `scene`, `dt` and this).
     pub status: RunStatus,
+    /// The peak memory estimated before the body was built, MB ([`crate::memory`]).
+    pub estimated_memory_mb: f64,
+    /// The process's peak resident memory after the last step, before the outputs are
+    /// written, MB (`VmHWM`; none where it cannot be read).
+    pub peak_memory_mb: Option<f64>,
     /// What the layer repair of the tissue mesh changed.
     pub repair: Option<skin_sim::layers::RepairReport>,
     /// The same garment on the rigid body (`compare_rigid` scenes).

@@ -74,6 +74,8 @@ fn run_coupled(
     opts: &RunOptions,
     stop: Arc<AtomicBool>,
 ) -> Result<Report> {
+    let memory = crate::memory::estimate(scene)?;
+    crate::memory::check_fits(&memory)?;
     let (body, mut figure) = build_figure(scene)?;
     let (cloth, band_fit, shell_fit) = build_cloth_fitted(scene, &body)?;
     let fabric = scene.fabric()?;
@@ -140,6 +142,7 @@ fn run_coupled(
         skin_vertices: ids.len(),
         cloth_vertices: cloth_n,
         rigid_skin: opts.no_skin,
+        estimated_memory_mb: memory.mb(),
         repair: Some(repair),
         ..Report::default()
     };
@@ -407,6 +410,7 @@ fn run_coupled(
         None
     };
     report.garment = Some(garment);
+    report.peak_memory_mb = crate::memory::peak_resident_mb();
     if let Some(o) = out {
         OutputSet {
             scene,

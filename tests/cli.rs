@@ -849,3 +849,60 @@ fn a_blow_up_stops_the_run_with_what_and_when() {
     assert!(!out.join("frames/garment_00010.obj").exists());
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// A body refined beyond any machine's memory is refused by `snug check` and `snug run`
+/// before it is built, with the estimate; a scene that fits reports its estimate and its
+/// measured peak.
+#[test]
+fn a_scene_that_would_not_fit_in_memory_is_refused() {
+    let d = tmp("memory");
+    std::fs::create_dir_all(&d).expect("dir");
+    // 640 × 640 × 12 = 4.9 million tets before refinement, 315 million after three levels
+    let huge = small_scene("huge", 4)
+        .replace("segments_around: 32", "segments_around: 640")
+        .replace("segments_along: 10", "segments_along: 640")
+        .replace(
+            "        )),\n        material: (",
+            "        )),\n        refine: 3,\n        material: (",
+        );
+    assert!(
+        huge.contains("segments_along: 640") && huge.contains("refine: 3"),
+        "{huge}"
+    );
+    let scene = d.join("huge.ron");
+    std::fs::write(&scene, huge).expect("write");
+    let out = d.join("out").display().to_string();
+    for args in [vec!["check"], vec!["run", "--quiet", "--out", &out]] {
+        let o = snug().args(&args).arg(&scene).output().expect("run snug");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert!(
+            err.contains("the scene needs an estimated") && err.contains("MB available"),
+            "{args:?}: {err}"
+        );
+    }
+    let small = d.join("small.ron");
+    std::fs::write(&small, small_scene("small", 2)).expect("write");
+    let o = snug().arg("check").arg(&small).output().expect("run snug");
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("estimated peak memory: "), "{text}");
+    let o = snug()
+        .args(["run", "--quiet", "--out", &out])
+        .arg(&small)
+        .output()
+        .expect("run snug");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("out/report.json")).expect("report"))
+            .expect("json");
+    let (est, peak) = (
+        rep["estimated_memory_mb"].as_f64().unwrap_or(0.0),
+        rep["peak_memory_mb"].as_f64().unwrap_or(0.0),
+    );
+    assert!(est > 40.0 && est < 1000.0, "{rep}");
+    if cfg!(target_os = "linux") {
+        // measured after the steps, before the outputs the estimate also covers
+        assert!(peak > 1.0 && peak < est, "{est} {peak}");
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
