@@ -8,7 +8,8 @@
 //!        + PER_SKIN_TRIANGLE · skin triangles (with a garment) + PER_CLOTH_VERTEX · cloth vertices`
 //!
 //! The constants are fitted to the peak resident memory of eight shipped and enlarged scenes
-//! (67 MB to 271 MB; every one within 6 MB of the formula). A garment is counted as
+//! (67 MB to 271 MB, runs of a few steps; every one within 6 MB of the formula); over their
+//! full length the shipped scenes peak at 0.68 to 1.23 times the estimate. A garment is counted as
 //! [`GARMENT_VERTICES`] vertices, as many as the largest shipped garment, because it is sized
 //! on the built body. [`check_fits`] refuses a scene whose estimate exceeds the memory
 //! available (Linux: `MemAvailable` of `/proc/meminfo`; elsewhere the check is skipped).
