@@ -8,8 +8,9 @@
 //! OBJ frames, `tissue.vtu`, PNG maps and `animation.glb` ([`outputs`]). The `snug` binary is a
 //! thin command line over this library, and [`table1`] is its Table 1 analogue. Every input
 //! file is read through [`input`] (a size limit per kind of file) and every output is written
-//! through [`output_dir`] (safe folder names, atomic writes, no symlink followed); the limits
-//! are listed in `docs/limits.md`.
+//! through [`output_dir`] (safe folder names, atomic writes, no symlink followed); a scene's
+//! memory is estimated before it is built ([`memory`]) and every step's state is checked for a
+//! blow-up ([`guard`]); the limits are listed in `docs/limits.md`.
 //!
 //! It is not an engine: the tissue model lives in `skin-sim`, the cloth in `cloth-sim`, their
 //! contact in `coupling`; embed those crates directly to simulate without scenes.

@@ -44,8 +44,9 @@ pub struct RunOptions {
 /// says so ([`Report::failed`]) and keeps the frames written before the failure.
 ///
 /// # Errors
-/// A scene whose body or garment cannot be built, a step that fails, a simulation that blew
-/// up (NaN volume), or an output that cannot be written.
+/// A scene whose estimated memory exceeds the memory available ([`crate::memory`]), whose
+/// body or garment cannot be built, a step that fails, a state that leaves the blow-up
+/// bounds ([`crate::guard`]), or an output that cannot be written.
 pub fn run(
     scene: &Scene,
     out: Option<&Path>,
