@@ -38,6 +38,8 @@ pub fn run_bare(
     if opts.no_skin {
         bail!("`--no-skin` needs a garment: a rigid figure without one has nothing to simulate");
     }
+    let memory = crate::memory::estimate(scene)?;
+    crate::memory::check_fits(&memory)?;
     let (mut body, figure) = build_figure(scene)?;
     let Some(mut figure) = figure else {
         bail!("a scene without a `garment` needs a `motion` (and `body.rig`)");
@@ -60,6 +62,7 @@ pub fn run_bare(
         dt: scene.dt,
         tets: body.mesh.tets.len(),
         skin_vertices: ids.len(),
+        estimated_memory_mb: memory.mb(),
         repair: Some(body.mesh.repair.clone()),
         ..Report::default()
     };
@@ -98,6 +101,10 @@ pub fn run_bare(
         let st = body
             .step(scene.dt)
             .with_context(|| format!("at step {k} (t = {t_end:.3} s)"))?;
+        let at = crate::guard::StepAt { step: k, t: t_end };
+        let extremes = coupling::StateExtremes::of_motion(&body.x, &body.v);
+        crate::guard::check_extremes("tissue", &extremes, 0.0, at)?;
+        crate::guard::check_volume(st.volume, v0, at)?;
         let far = body
             .x
             .iter()
@@ -166,6 +173,7 @@ pub fn run_bare(
     let skin_now = skin_surface(&body, &body.x);
     let disp = normal_displacement(&skin_now, &skin_rest, &skin_tris);
     report.skin = skin_report(scene, &skin_now, &skin_rest, &skin_bind, &disp, &counters);
+    report.peak_memory_mb = crate::memory::peak_resident_mb();
     if let Some(o) = out {
         OutputSet {
             scene,

@@ -44,8 +44,9 @@ pub struct RunOptions {
 /// says so ([`Report::failed`]) and keeps the frames written before the failure.
 ///
 /// # Errors
-/// A scene whose body or garment cannot be built, a step that fails, a simulation that blew
-/// up (NaN volume), or an output that cannot be written.
+/// A scene whose estimated memory exceeds the memory available ([`crate::memory`]), whose
+/// body or garment cannot be built, a step that fails, a state that leaves the blow-up
+/// bounds ([`crate::guard`]), or an output that cannot be written.
 pub fn run(
     scene: &Scene,
     out: Option<&Path>,
@@ -74,6 +75,8 @@ fn run_coupled(
     opts: &RunOptions,
     stop: Arc<AtomicBool>,
 ) -> Result<Report> {
+    let memory = crate::memory::estimate(scene)?;
+    crate::memory::check_fits(&memory)?;
     let (body, mut figure) = build_figure(scene)?;
     let (cloth, band_fit, shell_fit) = build_cloth_fitted(scene, &body)?;
     let fabric = scene.fabric()?;
@@ -140,6 +143,7 @@ fn run_coupled(
         skin_vertices: ids.len(),
         cloth_vertices: cloth_n,
         rigid_skin: opts.no_skin,
+        estimated_memory_mb: memory.mb(),
         repair: Some(repair),
         ..Report::default()
     };
@@ -191,6 +195,12 @@ fn run_coupled(
         let st = stepper
             .step(scene.dt)
             .with_context(|| format!("at step {k} (t = {t_end:.3} s)"))?;
+        let at = crate::guard::StepAt { step: k, t: t_end };
+        crate::guard::check_extremes("garment", &st.cloth_extremes, thickness, at)?;
+        if !opts.no_skin {
+            crate::guard::check_extremes("tissue", &st.skin_extremes, 0.0, at)?;
+            crate::guard::check_volume(st.skin_volume, v0, at)?;
+        }
         if k == slip_from {
             map_slip(&mut stepper, k)?;
         }
@@ -401,6 +411,7 @@ fn run_coupled(
         None
     };
     report.garment = Some(garment);
+    report.peak_memory_mb = crate::memory::peak_resident_mb();
     if let Some(o) = out {
         OutputSet {
             scene,

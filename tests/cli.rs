@@ -703,3 +703,206 @@ fn sigterm_stops_a_run_with_its_outputs_written() {
     assert!(temporary.is_empty(), "{temporary:?}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// `src` with every face's winding reversed (`f a b c` → `f a c b`).
+fn reversed_obj(src: &Path) -> String {
+    std::fs::read_to_string(src)
+        .expect("obj")
+        .lines()
+        .map(|l| match l.strip_prefix("f ") {
+            Some(f) => {
+                let v: Vec<&str> = f.split_whitespace().collect();
+                format!("f {} {} {}\n", v[0], v[2], v[1])
+            }
+            None => format!("{l}\n"),
+        })
+        .collect()
+}
+
+/// A body whose OBJ surfaces are wound inward is refused by `snug check` and `snug run`,
+/// naming the file; so is one with a few triangles wound against their neighbours.
+#[test]
+fn an_inside_out_body_is_refused() {
+    let d = tmp("inside-out");
+    std::fs::create_dir_all(&d).expect("dir");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let female = root.join("assets/makehuman/female");
+    let scene = std::fs::read_to_string(root.join("scenes/human-bracelet.ron")).expect("scene");
+    let layers = ["layer1", "layer2", "skin"];
+    let with = |reversed: &[&str]| -> PathBuf {
+        let mut s = scene.clone();
+        for l in layers {
+            let from = format!("\"../assets/makehuman/female/{l}.obj\"");
+            let to = if reversed.contains(&l) {
+                let p = d.join(format!("{l}-reversed.obj"));
+                std::fs::write(&p, reversed_obj(&female.join(format!("{l}.obj")))).expect("obj");
+                p
+            } else {
+                female.join(format!("{l}.obj"))
+            };
+            s = s.replace(&from, &format!("{:?}", to.display().to_string()));
+        }
+        let p = d.join(format!("scene-{}.ron", reversed.join("-")));
+        std::fs::write(&p, s).expect("scene");
+        p
+    };
+    for (reversed, named) in [
+        (&layers[..], "layer1-reversed.obj"),
+        (&["skin"][..], "skin-reversed.obj"),
+    ] {
+        let scene = with(reversed);
+        let out = d.join("out").display().to_string();
+        for args in [
+            vec!["check"],
+            vec!["run", "--quiet", "--steps", "1", "--out", &out],
+        ] {
+            let o = snug().args(&args).arg(&scene).output().expect("run snug");
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(
+                !o.status.success() && err.contains("inside out") && err.contains(named),
+                "{args:?} {reversed:?}: {err}"
+            );
+        }
+    }
+    // three faces of the skin wound the wrong way: counted, and the first one named
+    let mut text = String::new();
+    let mut faces = 0;
+    for l in std::fs::read_to_string(female.join("skin.obj"))
+        .expect("obj")
+        .lines()
+    {
+        if let Some(f) = l.strip_prefix("f ") {
+            faces += 1;
+            if [10, 20, 30].contains(&faces) {
+                let v: Vec<&str> = f.split_whitespace().collect();
+                text += &format!("f {} {} {}\n", v[0], v[2], v[1]);
+                continue;
+            }
+        }
+        text += &format!("{l}\n");
+    }
+    let mixed = d.join("skin-mixed.obj");
+    std::fs::write(&mixed, text).expect("obj");
+    let s = scene
+        .replace(
+            "\"../assets/makehuman/female/skin.obj\"",
+            &format!("{:?}", mixed.display().to_string()),
+        )
+        .replace("\"../", &format!("\"{}/", root.display()));
+    let p = d.join("scene-mixed.ron");
+    std::fs::write(&p, s).expect("scene");
+    let o = snug().arg("check").arg(&p).output().expect("run snug");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success()
+            && err.contains("skin-mixed.obj")
+            && err.contains("3 of 26756 triangles are wound against their neighbours")
+            && err.contains("triangle 9"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// A garment whose solver is starved (one CG iteration a step) blows up; the run stops at the
+/// step where the strain passes its bound, says so, keeps the frames before it and writes a
+/// failed report.
+#[test]
+fn a_blow_up_stops_the_run_with_what_and_when() {
+    let d = tmp("blow-up");
+    let out = d.join("out");
+    std::fs::create_dir_all(&d).expect("dir");
+    let scene = d.join("s.ron");
+    let text = small_scene("starved", 40).replacen(
+        "solver: Cholesky,",
+        "solver: Cg((tolerance: 1e-6, max_iterations: 1, absolute_tolerance: 0.0)),",
+        1,
+    );
+    assert!(text.contains("max_iterations: 1"));
+    std::fs::write(&scene, text).expect("write");
+    let o = snug()
+        .args(["run", "--quiet"])
+        .arg(&scene)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("run snug");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success()
+            && err.contains("the garment blew up at step 10 (t = 0.167 s)")
+            && err.contains("strain")
+            && err.contains("at triangle"),
+        "{err}"
+    );
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report"))
+            .expect("json");
+    let status = rep["status"].as_str().unwrap_or("");
+    assert!(
+        status.starts_with("failed: ") && status.contains("blew up"),
+        "{rep}"
+    );
+    for k in [0, 2, 4, 6, 8] {
+        let f = out.join(format!("frames/garment_{k:05}.obj"));
+        assert!(f.is_file(), "{} missing", f.display());
+    }
+    assert!(!out.join("frames/garment_00010.obj").exists());
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// A body refined beyond any machine's memory is refused by `snug check` and `snug run`
+/// before it is built, with the estimate; a scene that fits reports its estimate and its
+/// measured peak.
+#[test]
+fn a_scene_that_would_not_fit_in_memory_is_refused() {
+    let d = tmp("memory");
+    std::fs::create_dir_all(&d).expect("dir");
+    // 640 × 640 × 12 = 4.9 million tets before refinement, 315 million after three levels
+    let huge = small_scene("huge", 4)
+        .replace("segments_around: 32", "segments_around: 640")
+        .replace("segments_along: 10", "segments_along: 640")
+        .replace(
+            "        )),\n        material: (",
+            "        )),\n        refine: 3,\n        material: (",
+        );
+    assert!(
+        huge.contains("segments_along: 640") && huge.contains("refine: 3"),
+        "{huge}"
+    );
+    let scene = d.join("huge.ron");
+    std::fs::write(&scene, huge).expect("write");
+    let out = d.join("out").display().to_string();
+    for args in [vec!["check"], vec!["run", "--quiet", "--out", &out]] {
+        let o = snug().args(&args).arg(&scene).output().expect("run snug");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert!(
+            err.contains("the scene needs an estimated") && err.contains("MB available"),
+            "{args:?}: {err}"
+        );
+    }
+    let small = d.join("small.ron");
+    std::fs::write(&small, small_scene("small", 2)).expect("write");
+    let o = snug().arg("check").arg(&small).output().expect("run snug");
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("estimated peak memory: "), "{text}");
+    let o = snug()
+        .args(["run", "--quiet", "--out", &out])
+        .arg(&small)
+        .output()
+        .expect("run snug");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("out/report.json")).expect("report"))
+            .expect("json");
+    let (est, peak) = (
+        rep["estimated_memory_mb"].as_f64().unwrap_or(0.0),
+        rep["peak_memory_mb"].as_f64().unwrap_or(0.0),
+    );
+    assert!(est > 40.0 && est < 1000.0, "{rep}");
+    if cfg!(target_os = "linux") {
+        // measured after the steps, before the outputs the estimate also covers
+        assert!(peak > 1.0 && peak < est, "{est} {peak}");
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
