@@ -45,6 +45,7 @@
 pub mod anchors;
 pub mod bare;
 pub mod body;
+pub mod compare;
 pub mod fit;
 pub mod garment;
 pub mod input;

@@ -58,6 +58,16 @@ enum Command {
         /// The scene file.
         scene: PathBuf,
     },
+    /// Compare two runs' output folders: a page with both side by side and the difference map.
+    Compare {
+        /// The first run's output folder (A).
+        a: PathBuf,
+        /// The second run's output folder (B).
+        b: PathBuf,
+        /// Output directory (default compare-<A>-<B> next to A).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Run the paper's scenes and print the Table 1 analogue.
     Table1 {
         /// Also write the table as Markdown.
@@ -180,6 +190,14 @@ fn real_main() -> Result<std::process::ExitCode> {
             if body.mesh.repair.changed_anything() {
                 say!("layer repair: {:?}", body.mesh.repair);
             }
+            Ok(std::process::ExitCode::SUCCESS)
+        }
+        Some(Command::Compare { a, b, out }) => {
+            let c = snug::compare::write_compare(&a, &b, out.as_deref())?;
+            if let Some(why) = &c.no_difference {
+                eprintln!("no difference map: {why}");
+            }
+            say!("wrote {}", c.page.display());
             Ok(std::process::ExitCode::SUCCESS)
         }
         Some(Command::Table1 {

@@ -53,6 +53,7 @@ pub const OUTPUT_FILES: &[&str] = &[
     "animation.glb",
     "index.html",
     crate::page::VIEWER_FILE,
+    crate::compare::SURFACES_FILE,
 ];
 
 /// Whether `name` is a file a run writes into its folder: one of [`OUTPUT_FILES`], a

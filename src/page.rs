@@ -38,7 +38,7 @@ pub const VIEWER_FILE: &str = "model-viewer-umd.min.js";
 const ANIMATION_NAME: &str = "frames";
 
 /// The vendored model-viewer UMD build (see `assets/viewer/README.md`).
-const VIEWER_JS: &[u8] = include_bytes!("../assets/viewer/model-viewer-umd.min.js");
+pub(crate) const VIEWER_JS: &[u8] = include_bytes!("../assets/viewer/model-viewer-umd.min.js");
 
 /// The final PNG maps a run may write, with their captions, in page order.
 const PICTURES: [(&str, &str); 7] = [
@@ -160,7 +160,8 @@ struct SurfaceMap {
     glb: Vec<u8>,
 }
 
-/// Writes `index.html`, [`VIEWER_FILE`] and `plots/*.svg` into the output folder `o`, from
+/// Writes `index.html`, [`VIEWER_FILE`], `plots/*.svg` and the end state for `snug compare`
+/// ([`crate::compare::SURFACES_FILE`]) into the output folder `o`, from
 /// the files the run already wrote there (`animation.glb`, the PNG maps), its `report` and
 /// the final state `surfaces` (the colour maps).
 ///
@@ -168,6 +169,7 @@ struct SurfaceMap {
 /// A file that cannot be read or written, a plot that cannot be drawn, a map that cannot be
 /// encoded.
 pub fn write_page(o: &Path, scene: &Scene, report: &Report, surfaces: &Surfaces<'_>) -> Result<()> {
+    crate::compare::write_surfaces(o, surfaces)?;
     let viewer = o.join(VIEWER_FILE);
     write_atomic(&viewer, |w| w.write_all(VIEWER_JS))?;
     let glb_path = o.join("animation.glb");
@@ -198,7 +200,7 @@ pub fn write_page(o: &Path, scene: &Scene, report: &Report, surfaces: &Surfaces<
 }
 
 /// Linear RGB (glTF `COLOR_0`) of an sRGB colour.
-fn linear(c: [f32; 3]) -> [f32; 3] {
+pub(crate) fn linear(c: [f32; 3]) -> [f32; 3] {
     c.map(|x| {
         if x <= 0.04045 {
             x / 12.92
@@ -209,7 +211,7 @@ fn linear(c: [f32; 3]) -> [f32; 3] {
 }
 
 /// Per vertex of a mesh with `n` vertices, the mean of `per_triangle` over its triangles.
-fn vertex_means(n: usize, tris: &[[u32; 3]], per_triangle: &[f64]) -> Vec<f64> {
+pub(crate) fn vertex_means(n: usize, tris: &[[u32; 3]], per_triangle: &[f64]) -> Vec<f64> {
     let mut sum = vec![0.0; n];
     let mut count = vec![0u32; n];
     for (t, v) in tris.iter().zip(per_triangle) {
@@ -236,10 +238,10 @@ fn colours(values: &[f64], top: f64) -> Vec<[f32; 3]> {
 
 /// A mesh of a still GLB: positions, triangles, per-vertex linear RGB colours (or none for
 /// its plain colour).
-type StillMesh<'a> = (&'a [DVec3], &'a [[u32; 3]], Option<&'a [[f32; 3]]>);
+pub(crate) type StillMesh<'a> = (&'a [DVec3], &'a [[u32; 3]], Option<&'a [[f32; 3]]>);
 
 /// A still GLB of the final state: the skin, and the garment when given.
-fn still_glb(skin: StillMesh<'_>, garment: Option<StillMesh<'_>>) -> Result<Vec<u8>> {
+pub(crate) fn still_glb(skin: StillMesh<'_>, garment: Option<StillMesh<'_>>) -> Result<Vec<u8>> {
     let skin_frames = [skin.0.to_vec()];
     let garment_frames = garment.map(|g| [g.0.to_vec()]);
     let mut glb = GlbAnimation::new(&[0.0]);
@@ -432,7 +434,7 @@ fn plot_svg(title: &str, y_label: &str, points: &[(f64, f64)]) -> Result<String>
 }
 
 /// `s` with the HTML special characters escaped.
-fn escape(s: &str) -> String {
+pub(crate) fn escape(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
     for c in s.chars() {
         match c {
@@ -448,7 +450,7 @@ fn escape(s: &str) -> String {
 }
 
 /// `x` with three significant digits (integers as they are): 0.0123, 4.56, 789, 12345.
-fn sig3(x: f64) -> String {
+pub(crate) fn sig3(x: f64) -> String {
     let a = x.abs();
     if !x.is_finite() {
         format!("{x}")
@@ -592,7 +594,7 @@ fn figures(report: &Report) -> Vec<(&'static str, Vec<Row>)> {
     groups
 }
 
-const STYLE: &str = "body{font-family:system-ui,sans-serif;margin:0 auto;max-width:1200px;\
+pub(crate) const STYLE: &str = "body{font-family:system-ui,sans-serif;margin:0 auto;max-width:1200px;\
 padding:1em;color:#222}h1{margin:.2em 0}.note{color:#666}\
 model-viewer{width:100%;height:600px;background-color:#f2f2f2;display:block}\
 .controls{display:flex;gap:1em;align-items:center;margin:.5em 0 1.5em}\

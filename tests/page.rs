@@ -1,4 +1,5 @@
-//! The fit-report page `snug run` writes (`index.html`), opened from disk in a real browser.
+//! The fit-report page `snug run` writes (`index.html`) and the comparison page of
+//! `snug compare`, opened from disk in a real browser.
 //!
 //! Needs Debian's `chromium` at `/usr/bin/chromium` and the pinned `playwright-core`
 //! (`npm ci --prefix tools/browser-test`); `.ci/run` installs both. Without them the browser
@@ -13,6 +14,11 @@ fn root() -> PathBuf {
 
 /// Runs `snug run SCENE --steps STEPS --out OUT --quiet` and returns the output folder.
 fn run_scene(scene: &str, steps: usize, out: &str) -> PathBuf {
+    run_scene_with(scene, steps, out, &[])
+}
+
+/// [`run_scene`] with extra arguments (e.g. `--no-skin`).
+fn run_scene_with(scene: &str, steps: usize, out: &str, extra: &[&str]) -> PathBuf {
     let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join(out);
     let _ = std::fs::remove_dir_all(&out);
     let status = Command::new(env!("CARGO_BIN_EXE_snug"))
@@ -26,6 +32,7 @@ fn run_scene(scene: &str, steps: usize, out: &str) -> PathBuf {
             "--out",
         ])
         .arg(&out)
+        .args(extra)
         .status()
         .expect("run snug");
     assert!(status.success(), "snug run {scene} failed");
@@ -149,4 +156,182 @@ fn bare_run_page_has_no_contact() {
     assert!(!html.contains("Peak pressure"));
     assert!(html.contains("<option value=\"indentation\">"));
     assert!(!html.contains("<option value=\"pressure\">"));
+}
+
+/// Runs `snug compare A B` (with `--out OUT` when given).
+fn compare(a: &Path, b: &Path, out: Option<&Path>) -> std::process::Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_snug"));
+    c.current_dir(root()).arg("compare").arg(a).arg(b);
+    if let Some(o) = out {
+        c.arg("--out").arg(o);
+    }
+    c.output().expect("run snug compare")
+}
+
+/// Runs `check_page.cjs` on `page` and asserts that every check passed.
+fn assert_page_ok_in_chromium(page: &Path) {
+    let check = Command::new("node")
+        .arg(root().join("tools/browser-test/check_page.cjs"))
+        .arg(page)
+        .output()
+        .expect("run node");
+    let report = String::from_utf8_lossy(&check.stdout);
+    assert!(
+        check.status.success(),
+        "{} failed in chromium:\n{report}{}",
+        page.display(),
+        String::from_utf8_lossy(&check.stderr)
+    );
+    assert!(report.contains("\"ok\": true"), "{report}");
+}
+
+/// `snug compare` of a soft and a rigid run of one scene: `surfaces.bin` beside each run, the
+/// comparison folder next to the first, its page (both views, the difference map, the table
+/// with its difference column, the overlaid plots), valid difference GLBs, and in chromium
+/// both views and the difference map load and are drawn, one drag orbits all views, the maps
+/// switch on both, and the console stays clean.
+#[test]
+fn compare_page_works_in_chromium() {
+    let a = run_scene_with("scenes/human-arm-raise-bracelet.ron", 20, "cmp-soft", &[]);
+    let b = run_scene_with(
+        "scenes/human-arm-raise-bracelet.ron",
+        20,
+        "cmp-rigid",
+        &["--no-skin"],
+    );
+    let report = std::fs::read_to_string(a.join("report.json")).expect("report.json");
+    let bytes = std::fs::read(a.join(snug::compare::SURFACES_FILE)).expect("surfaces.bin");
+    let s = snug::compare::SurfaceData::decode(&bytes).expect("surfaces.bin decodes");
+    assert!(report.contains(&format!("\"skin_vertices\": {},", s.skin.len())));
+    assert!(report.contains(&format!("\"cloth_vertices\": {},", s.garment.len())));
+    assert!(s.pressure_pa.iter().any(|&p| p > 0.0), "no pressure stored");
+    assert!(
+        s.normal_disp_m.iter().any(|&d| d < 0.0),
+        "no indentation stored"
+    );
+    assert!(
+        s.garment_strain.iter().any(|&e| e > 0.0),
+        "no strain stored"
+    );
+
+    let out = a
+        .parent()
+        .expect("parent")
+        .join("compare-cmp-soft-cmp-rigid");
+    let _ = std::fs::remove_dir_all(&out);
+    let done = compare(&a, &b, None);
+    assert!(
+        done.status.success(),
+        "snug compare failed: {}",
+        String::from_utf8_lossy(&done.stderr)
+    );
+    let html = std::fs::read_to_string(out.join("index.html")).expect("index.html");
+    assert!(out.join("model-viewer-umd.min.js").is_file());
+    assert!(html.contains("<body data-page=\"compare\">"));
+    assert!(html.contains("<script src=\"model-viewer-umd.min.js\"></script>"));
+    assert!(
+        !html.contains("src=\"http"),
+        "the page loads from the network"
+    );
+    for id in [
+        "view-a",
+        "view-b",
+        "view-diff",
+        "plot-pressure",
+        "plot-volume",
+    ] {
+        assert!(html.contains(&format!("id=\"{id}\"")), "no #{id}");
+    }
+    assert!(html.contains("<th>A − B</th>"));
+    assert!(html.contains("human-arm-raise-bracelet (cmp-rigid)"));
+    assert!(html.contains("B: the body was rigid (no soft tissue)."));
+    assert!(!html.contains("different surface meshes"));
+    for map in ["pressure", "indentation"] {
+        let glb = out.join(format!("difference-{map}.glb"));
+        assert!(glb.is_file(), "no {}", glb.display());
+        assert_valid_glb(&glb);
+    }
+
+    if !browser_available() {
+        return;
+    }
+    assert_page_ok_in_chromium(&out.join("index.html"));
+}
+
+/// `snug compare` refuses, naming the folder and why, a folder that is not a snug output, a
+/// run that is not complete, a folder without `surfaces.bin` and an `--out` that is one of its
+/// inputs; two bodies of different topology are shown side by side without a difference map,
+/// and the page says so.
+#[test]
+fn compare_refuses_what_it_cannot_compare() {
+    let tmp = Path::new(env!("CARGO_TARGET_TMPDIR"));
+    let a = run_scene("scenes/skirt-m.ron", 10, "cmp-refuse-a");
+    let refused = |b: &Path, out: Option<&Path>, why: &str| {
+        let done = compare(&a, b, out);
+        let err = String::from_utf8_lossy(&done.stderr);
+        assert!(
+            !done.status.success(),
+            "compare with {} passed",
+            b.display()
+        );
+        assert!(err.contains(why), "no `{why}` in: {err}");
+        err.into_owned()
+    };
+    let folder = |name: &str| {
+        let d = tmp.join(name);
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).expect("mkdir");
+        d
+    };
+
+    let empty = folder("cmp-refuse-empty");
+    let err = refused(
+        &empty,
+        None,
+        "is not a snug output folder: it has no report.json",
+    );
+    assert!(err.contains(&empty.display().to_string()), "{err}");
+
+    let stopped = folder("cmp-refuse-interrupted");
+    let report = std::fs::read_to_string(a.join("report.json")).expect("report.json");
+    assert!(report.contains("\"status\": \"complete\""));
+    std::fs::write(
+        stopped.join("report.json"),
+        report.replace("\"status\": \"complete\"", "\"status\": \"interrupted\""),
+    )
+    .expect("write");
+    std::fs::copy(a.join("surfaces.bin"), stopped.join("surfaces.bin")).expect("copy");
+    let err = refused(&stopped, None, "the run is not complete");
+    assert!(
+        err.contains("interrupted") && err.contains("cmp-refuse-interrupted"),
+        "{err}"
+    );
+
+    let old = folder("cmp-refuse-no-surfaces");
+    std::fs::write(old.join("report.json"), &report).expect("write");
+    refused(&old, None, "has no surfaces.bin");
+
+    let damaged = folder("cmp-refuse-damaged");
+    std::fs::write(damaged.join("report.json"), &report).expect("write");
+    std::fs::write(damaged.join("surfaces.bin"), b"SNUGSRF1 not really").expect("write");
+    refused(&damaged, None, "surfaces.bin");
+
+    refused(&a, Some(&a), "would overwrite the page of");
+
+    let bare = run_scene("scenes/human-run-bare.ron", 5, "cmp-refuse-bare");
+    let out = tmp.join("cmp-refuse-topology");
+    let _ = std::fs::remove_dir_all(&out);
+    let done = compare(&a, &bare, Some(&out));
+    assert!(
+        done.status.success(),
+        "{}",
+        String::from_utf8_lossy(&done.stderr)
+    );
+    assert!(String::from_utf8_lossy(&done.stderr).contains("no difference map"));
+    let html = std::fs::read_to_string(out.join("index.html")).expect("index.html");
+    assert!(html.contains("id=\"no-difference\""));
+    assert!(html.contains("The two bodies have different surface meshes"));
+    assert!(!html.contains("id=\"view-diff\""));
+    assert!(!out.join("difference-indentation.glb").exists());
+    assert!(html.contains("id=\"view-a\"") && html.contains("id=\"view-b\""));
 }

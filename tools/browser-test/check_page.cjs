@@ -3,10 +3,12 @@
 // pixels differ from its background over a fraction of its area), the play button advances
 // the animation and the scrubber sets its time, each colour map of the switch loads, changes
 // the picture and shows its legend, the figures table, the SVG plots and the PNG maps are there.
-// Prints a JSON report; exit status 0 when every check passed, 1 when one failed, 2 when the
-// browser could not be run.
+// A comparison page of `snug compare` (body data-page="compare") gets the checks of
+// checkCompare instead. Prints a JSON report; exit status 0 when every check passed, 1 when
+// one failed, 2 when the browser could not be run.
 // Usage: node check_page.cjs PAGE.html [--screenshot OUT.png [--map KEY]]
-//        (--map: the screenshot shows that colour map, e.g. pressure)
+//        (--map: the screenshot shows that colour map, e.g. pressure; a comparison page's
+//        screenshot shows its two views with the pressure map and the difference map)
 //        (after `npm ci --prefix tools/browser-test`; needs /usr/bin/chromium)
 'use strict';
 const path = require('path');
@@ -101,6 +103,195 @@ async function waitForModel(page, before) {
   return counts;
 }
 
+// Waits until each model-viewer of `ids` has fired `load` (or `error`) more often than in
+// `before` (id -> count); returns the counts, or null on timeout.
+async function waitForViewers(page, ids, before) {
+  const counts = await page
+    .waitForFunction(
+      ([ids, before]) =>
+        ids.every((id) => {
+          const c = window.__viewers[id] || { load: 0, error: 0 };
+          return c.load + c.error > (before[id] || 0);
+        }),
+      [ids, before],
+      { timeout: 120000 },
+    )
+    .then(() => page.evaluate(() => JSON.parse(JSON.stringify(window.__viewers))))
+    .catch(() => null);
+  await page.waitForTimeout(1000);
+  return counts;
+}
+
+// The load + error counts of each viewer.
+async function viewerCounts(page) {
+  return page.evaluate(() => {
+    const out = {};
+    for (const [id, c] of Object.entries(window.__viewers)) out[id] = c.load + c.error;
+    return out;
+  });
+}
+
+// The camera orbit (theta, phi, radius) of each viewer.
+async function orbits(page) {
+  return page.evaluate(() => {
+    const out = {};
+    for (const v of document.querySelectorAll('model-viewer')) {
+      const o = v.getCameraOrbit();
+      out[v.id] = { theta: o.theta, phi: o.phi, radius: o.radius };
+    }
+    return out;
+  });
+}
+
+// The checks of a comparison page (`snug compare`): both runs' views load and are drawn, one
+// drag orbits every view, each colour map loads on both and changes the picture, the
+// difference map (or the note why there is none) is there, loads, differs from the plain
+// view and shows a legend symmetric about 0, and the table and the overlaid plots are there.
+async function checkCompare(page, check, screenshot) {
+  const has_diff = (await page.$('#view-diff')) !== null;
+  const ids = has_diff ? ['view-a', 'view-b', 'view-diff'] : ['view-a', 'view-b'];
+  const counts = await waitForViewers(page, ids, {});
+  const all_loaded = Boolean(
+    counts && ids.every((id) => counts[id] && counts[id].load > 0 && counts[id].error === 0),
+  );
+  check('every view fired load', all_loaded, {
+    ids,
+    counts: counts || { timed_out: await page.evaluate(() => JSON.parse(JSON.stringify(window.__viewers))) },
+  });
+  if (!all_loaded) return;
+  const shots = {};
+  for (const id of ids) {
+    shots[id] = await (await page.$(`#${id}`)).screenshot();
+    const fraction = await differing(page, shots[id], null);
+    check(`${id} shows the figure`, fraction > MIN_FIGURE_FRACTION, {
+      fraction_differing_from_background: fraction,
+      at_least: MIN_FIGURE_FRACTION,
+    });
+  }
+  if (has_diff) {
+    // The same viewer with A's plain end state, on the same camera: the difference map must
+    // recolour most of the figure (a map in the plain colours would change only the garment).
+    const diff_view = await page.$('#view-diff');
+    const figure = await differing(page, shots['view-diff'], null);
+    let before = await viewerCounts(page);
+    await page.evaluate(() => {
+      document.getElementById('view-diff').src = VIEWS.plain.src[0];
+    });
+    await waitForViewers(page, ['view-diff'], before);
+    const plain_png = await diff_view.screenshot();
+    before = await viewerCounts(page);
+    await page.evaluate(() => {
+      document.getElementById('view-diff').src = DIFFS[document.getElementById('diff').value].src[0];
+    });
+    await waitForViewers(page, ['view-diff'], before);
+    const change = await differing(page, shots['view-diff'], plain_png);
+    const legend = await page.evaluate(() => {
+      const l = document.getElementById('diff-legend');
+      return {
+        shown: !l.hidden,
+        lo: Number(l.querySelector('.lo').textContent),
+        hi: Number(l.querySelector('.hi').textContent),
+        unit: l.querySelector('.unit').textContent,
+      };
+    });
+    check('the difference map differs from the plain view', change > 0.5 * figure, {
+      fraction_changed: change,
+      at_least: 0.5 * figure,
+    });
+    check('the difference legend is centred on 0', legend.shown && legend.hi > 0 && legend.lo === -legend.hi && legend.unit.length > 0, legend);
+    const options = await page.$$eval('#diff option', (os) => os.map((o) => o.value));
+    for (const key of options.slice(1)) {
+      const before = await viewerCounts(page);
+      await page.selectOption('#diff', key);
+      const c = await waitForViewers(page, ['view-diff'], before);
+      const shown = await page.evaluate(() => document.getElementById('diff-legend').textContent);
+      check(`the ${key} difference map loads`, Boolean(c && c['view-diff'].error === 0) && /\d/.test(shown), { counts: c, legend: shown });
+    }
+  } else {
+    const note = await page.evaluate(() => {
+      const n = document.getElementById('no-difference');
+      return n ? n.textContent : null;
+    });
+    check('the page says why there is no difference map', Boolean(note && note.includes('different surface meshes')), { note });
+  }
+
+  // Each map must change view A's picture from the plain end state or from the map before
+  // it (a garment map on a small garment changes few pixels of the plain view, but all of
+  // the skin's colours of the map before).
+  const plain_a = await (await page.$('#view-a')).screenshot();
+  let previous = plain_a;
+  const options = await page.$$eval('#map option', (os) => os.map((o) => o.value));
+  check('the colour-map switch offers maps', options.length >= 2, { options });
+  for (const key of options.filter((o) => o !== 'plain')) {
+    const before = await viewerCounts(page);
+    await page.selectOption('#map', key);
+    const c = await waitForViewers(page, ['view-a', 'view-b'], before);
+    const ok = Boolean(c && c['view-a'].error === 0 && c['view-b'].error === 0);
+    const shot = ok ? await (await page.$('#view-a')).screenshot() : null;
+    const change = shot
+      ? Math.max(await differing(page, shot, plain_a), await differing(page, shot, previous))
+      : 0;
+    if (shot) previous = shot;
+    const legend = await page.evaluate(() => ({
+      shown: !document.getElementById('legend').hidden,
+      text: document.getElementById('legend').textContent,
+    }));
+    check(`the ${key} map loads on both views, changes the picture and shows its legend`,
+      ok && change > MIN_MAP_CHANGE && legend.shown && /\d/.test(legend.text), {
+        counts: c,
+        fraction_changed: change,
+        legend,
+      });
+  }
+  if (screenshot) {
+    const before = await viewerCounts(page);
+    await page.selectOption('#map', options.includes('pressure') ? 'pressure' : options[options.length - 1]);
+    await waitForViewers(page, ['view-a', 'view-b'], before);
+    // the two views and the difference map
+    await page.setViewportSize({ width: 1280, height: 1480 });
+    await page.evaluate(() => window.scrollTo(0, 0));
+    await page.waitForTimeout(1500);
+    await page.screenshot({ path: screenshot });
+  }
+
+  // One drag on view A turns every view.
+  const before = await orbits(page);
+  const view_a = await page.$('#view-a');
+  await view_a.scrollIntoViewIfNeeded();
+  const box = await view_a.boundingBox();
+  const [cx, cy] = [box.x + box.width / 2, box.y + box.height / 2];
+  await page.mouse.move(cx, cy);
+  await page.mouse.down();
+  for (let i = 1; i <= 10; i += 1) {
+    await page.mouse.move(cx + 15 * i, cy + 3 * i);
+    await page.waitForTimeout(30);
+  }
+  await page.mouse.up();
+  await page.waitForTimeout(1500);
+  const after = await orbits(page);
+  const turned = Math.abs(after['view-a'].theta - before['view-a'].theta) > 0.05;
+  const same = ids.every((id) =>
+    ['theta', 'phi', 'radius'].every((k) => Math.abs(after[id][k] - after['view-a'][k]) < 1e-3 * Math.max(1, Math.abs(after['view-a'][k]))),
+  );
+  check('a drag on one view orbits every view', turned && same, { before, after });
+
+  const table = await page.evaluate(() => ({
+    header: document.querySelector('#figures tr').textContent,
+    rows: [...document.querySelectorAll('#figures tr')].filter((r) => r.querySelectorAll('td').length === 5).length,
+  }));
+  check('the figures table has A, B and A − B', table.header.includes('A − B') && table.rows >= 10, table);
+  // Still figures have no per-step series: the page says so instead of plotting.
+  const plots = await page.evaluate(() => ({
+    lines: [...document.querySelectorAll('#plots svg')].map((s) => s.querySelectorAll('polyline').length),
+    still: document.body.textContent.includes('Still figures: no per-step series.'),
+  }));
+  check(
+    'the overlaid plots are there, each with two lines',
+    plots.still ? plots.lines.length === 0 : plots.lines.length >= 1 && plots.lines.every((n) => n >= 2),
+    plots,
+  );
+}
+
 async function main() {
   const argv = process.argv.slice(2);
   if (argv.length === 0) usage();
@@ -132,127 +323,136 @@ async function main() {
     // model-viewer's `load` and `error` events do not bubble: catch them on the way down.
     await page.addInitScript(() => {
       window.__viewer = { load: 0, error: 0 };
-      document.addEventListener('load', (e) => {
-        if (e.target && e.target.tagName === 'MODEL-VIEWER') window.__viewer.load += 1;
-      }, true);
-      document.addEventListener('error', (e) => {
-        if (e.target && e.target.tagName === 'MODEL-VIEWER') window.__viewer.error += 1;
-      }, true);
+      window.__viewers = {};
+      const count = (e, kind) => {
+        if (!e.target || e.target.tagName !== 'MODEL-VIEWER') return;
+        window.__viewer[kind] += 1;
+        const id = e.target.id || '';
+        window.__viewers[id] = window.__viewers[id] || { load: 0, error: 0 };
+        window.__viewers[id][kind] += 1;
+      };
+      document.addEventListener('load', (e) => count(e, 'load'), true);
+      document.addEventListener('error', (e) => count(e, 'error'), true);
     });
     await page.goto(pathToFileURL(page_file).href, { waitUntil: 'load' });
 
-    const loaded = await waitForModel(page, 0);
-    const model_loaded = Boolean(loaded && loaded.load > 0 && loaded.error === 0);
-    check('model-viewer fired load', model_loaded, loaded);
-    const viewer = await page.$('model-viewer');
-    if (!viewer || !model_loaded) {
-      check('the viewer shows the figure', false, 'the model did not load');
+    const is_compare = await page.evaluate(() => document.body.dataset.page === 'compare');
+    if (is_compare) {
+      await checkCompare(page, check, screenshot);
     } else {
-      const animation_png = await viewer.screenshot();
-      const fraction = await differing(page, animation_png, null);
-      check('the viewer shows the figure', fraction > MIN_FIGURE_FRACTION, {
-        fraction_differing_from_background: fraction,
-        at_least: MIN_FIGURE_FRACTION,
-      });
+      const loaded = await waitForModel(page, 0);
+      const model_loaded = Boolean(loaded && loaded.load > 0 && loaded.error === 0);
+      check('model-viewer fired load', model_loaded, loaded);
+      const viewer = await page.$('model-viewer');
+      if (!viewer || !model_loaded) {
+        check('the viewer shows the figure', false, 'the model did not load');
+      } else {
+        const animation_png = await viewer.screenshot();
+        const fraction = await differing(page, animation_png, null);
+        check('the viewer shows the figure', fraction > MIN_FIGURE_FRACTION, {
+          fraction_differing_from_background: fraction,
+          at_least: MIN_FIGURE_FRACTION,
+        });
 
-      const mv = () => page.evaluate(() => {
-        const m = document.querySelector('model-viewer');
-        return { t: m.currentTime, paused: m.paused, duration: m.duration };
-      });
-      const { duration, t: t0 } = await mv();
-      check('the animation has a duration', duration > 0, { duration });
-      await page.click('#play', { timeout: 5000 });
-      await page.waitForTimeout(Math.min(800, Math.max(200, 400 * (duration || 1))));
-      const playing = await mv();
-      check('play advances the time', !playing.paused && playing.t > t0, { t0, ...playing });
-      await page.click('#play', { timeout: 5000 });
-      check('pause stops it', (await mv()).paused, {});
-      const target = duration / 2;
-      const scrubbed = await page.evaluate((v) => {
-        const s = document.getElementById('scrub');
-        s.value = String(v);
-        s.dispatchEvent(new Event('input'));
-        return document.querySelector('model-viewer').currentTime;
-      }, target);
-      check('the scrubber sets the time', target > 0 && Math.abs(scrubbed - target) < 1e-3, {
-        target,
-        currentTime: scrubbed,
-      });
+        const mv = () => page.evaluate(() => {
+          const m = document.querySelector('model-viewer');
+          return { t: m.currentTime, paused: m.paused, duration: m.duration };
+        });
+        const { duration, t: t0 } = await mv();
+        check('the animation has a duration', duration > 0, { duration });
+        await page.click('#play', { timeout: 5000 });
+        await page.waitForTimeout(Math.min(800, Math.max(200, 400 * (duration || 1))));
+        const playing = await mv();
+        check('play advances the time', !playing.paused && playing.t > t0, { t0, ...playing });
+        await page.click('#play', { timeout: 5000 });
+        check('pause stops it', (await mv()).paused, {});
+        const target = duration / 2;
+        const scrubbed = await page.evaluate((v) => {
+          const s = document.getElementById('scrub');
+          s.value = String(v);
+          s.dispatchEvent(new Event('input'));
+          return document.querySelector('model-viewer').currentTime;
+        }, target);
+        check('the scrubber sets the time', target > 0 && Math.abs(scrubbed - target) < 1e-3, {
+          target,
+          currentTime: scrubbed,
+        });
 
-      // The maps show the end state: compare them with the animation's last frame.
-      await page.evaluate((t) => {
-        document.querySelector('model-viewer').currentTime = t;
-      }, duration);
-      await page.waitForTimeout(500);
-      const end_png = await viewer.screenshot();
-      const options = await page.$$eval('#map option', (os) => os.map((o) => o.value));
-      check('the colour-map switch offers maps', options.length >= 2, { options });
-      for (const key of options.filter((o) => o !== 'animation')) {
-        const before = await page.evaluate(() => window.__viewer.load + window.__viewer.error);
-        await page.selectOption('#map', key);
-        const counts = await waitForModel(page, before);
-        const ok = Boolean(counts && counts.error === 0);
-        const map_png = ok ? await viewer.screenshot() : null;
-        if (map_png && process.env.SNUG_MAP_SHOTS) {
-          require('fs').writeFileSync(path.join(process.env.SNUG_MAP_SHOTS, `${key}.png`), map_png);
-        }
-        const change = map_png ? await differing(page, map_png, end_png) : 0;
-        const legend = await page.evaluate(() => ({
-          shown: !document.getElementById('legend').hidden,
-          text: document.getElementById('legend').textContent,
-        }));
-        check(`the ${key} map loads, changes the picture and shows its legend`,
-          ok && change > MIN_MAP_CHANGE && legend.shown && /\d/.test(legend.text), {
-            counts,
-            fraction_changed: change,
-            at_least: MIN_MAP_CHANGE,
-            legend,
-          });
-      }
-      if (options.length >= 2) {
-        const before = await page.evaluate(() => window.__viewer.load + window.__viewer.error);
-        await page.selectOption('#map', 'animation');
-        await waitForModel(page, before);
-        const back = await page.evaluate(() => ({
-          duration: document.querySelector('model-viewer').duration,
-          legend_hidden: document.getElementById('legend').hidden,
-        }));
-        check('switching back restores the animation', back.duration > 0 && back.legend_hidden, back);
-      }
-      if (screenshot) {
-        if (shot_map) {
+        // The maps show the end state: compare them with the animation's last frame.
+        await page.evaluate((t) => {
+          document.querySelector('model-viewer').currentTime = t;
+        }, duration);
+        await page.waitForTimeout(500);
+        const end_png = await viewer.screenshot();
+        const options = await page.$$eval('#map option', (os) => os.map((o) => o.value));
+        check('the colour-map switch offers maps', options.length >= 2, { options });
+        for (const key of options.filter((o) => o !== 'animation')) {
           const before = await page.evaluate(() => window.__viewer.load + window.__viewer.error);
-          await page.selectOption('#map', shot_map);
-          await waitForModel(page, before);
-        } else {
-          await page.evaluate((t) => {
-            document.querySelector('model-viewer').currentTime = t;
-          }, duration);
-          await page.waitForTimeout(500);
+          await page.selectOption('#map', key);
+          const counts = await waitForModel(page, before);
+          const ok = Boolean(counts && counts.error === 0);
+          const map_png = ok ? await viewer.screenshot() : null;
+          if (map_png && process.env.SNUG_MAP_SHOTS) {
+            require('fs').writeFileSync(path.join(process.env.SNUG_MAP_SHOTS, `${key}.png`), map_png);
+          }
+          const change = map_png ? await differing(page, map_png, end_png) : 0;
+          const legend = await page.evaluate(() => ({
+            shown: !document.getElementById('legend').hidden,
+            text: document.getElementById('legend').textContent,
+          }));
+          check(`the ${key} map loads, changes the picture and shows its legend`,
+            ok && change > MIN_MAP_CHANGE && legend.shown && /\d/.test(legend.text), {
+              counts,
+              fraction_changed: change,
+              at_least: MIN_MAP_CHANGE,
+              legend,
+            });
         }
-        await page.screenshot({ path: screenshot });
+        if (options.length >= 2) {
+          const before = await page.evaluate(() => window.__viewer.load + window.__viewer.error);
+          await page.selectOption('#map', 'animation');
+          await waitForModel(page, before);
+          const back = await page.evaluate(() => ({
+            duration: document.querySelector('model-viewer').duration,
+            legend_hidden: document.getElementById('legend').hidden,
+          }));
+          check('switching back restores the animation', back.duration > 0 && back.legend_hidden, back);
+        }
+        if (screenshot) {
+          if (shot_map) {
+            const before = await page.evaluate(() => window.__viewer.load + window.__viewer.error);
+            await page.selectOption('#map', shot_map);
+            await waitForModel(page, before);
+          } else {
+            await page.evaluate((t) => {
+              document.querySelector('model-viewer').currentTime = t;
+            }, duration);
+            await page.waitForTimeout(500);
+          }
+          await page.screenshot({ path: screenshot });
+        }
       }
-    }
 
-    const table = await page.evaluate(() => {
-      const rows = [...document.querySelectorAll('#figures tr')].map((r) => r.textContent);
-      return { rows: rows.length, has_kpa: rows.some((r) => r.includes('kPa')) };
-    });
-    check('the figures table is there, with units', table.rows >= 10 && table.has_kpa, table);
-    // A still figure has no per-step series: its page says so instead of plotting.
-    const plots = await page.evaluate(() => ({
-      lines: [...document.querySelectorAll('#plots svg')].map((s) => s.querySelectorAll('polyline').length),
-      still: document.body.textContent.includes('A still figure: no per-step series.'),
-    }));
-    check(
-      'the SVG plots are there, each with a line',
-      plots.still ? plots.lines.length === 0 : plots.lines.length >= 1 && plots.lines.every((n) => n > 0),
-      plots,
-    );
-    const maps = await page.evaluate(() =>
-      [...document.querySelectorAll('#maps img')].map((i) => i.complete && i.naturalWidth > 0),
-    );
-    check('the PNG maps decode', maps.length >= 1 && maps.every((m) => m), { maps: maps.length });
+      const table = await page.evaluate(() => {
+        const rows = [...document.querySelectorAll('#figures tr')].map((r) => r.textContent);
+        return { rows: rows.length, has_kpa: rows.some((r) => r.includes('kPa')) };
+      });
+      check('the figures table is there, with units', table.rows >= 10 && table.has_kpa, table);
+      // A still figure has no per-step series: its page says so instead of plotting.
+      const plots = await page.evaluate(() => ({
+        lines: [...document.querySelectorAll('#plots svg')].map((s) => s.querySelectorAll('polyline').length),
+        still: document.body.textContent.includes('A still figure: no per-step series.'),
+      }));
+      check(
+        'the SVG plots are there, each with a line',
+        plots.still ? plots.lines.length === 0 : plots.lines.length >= 1 && plots.lines.every((n) => n > 0),
+        plots,
+      );
+      const maps = await page.evaluate(() =>
+        [...document.querySelectorAll('#maps img')].map((i) => i.complete && i.naturalWidth > 0),
+      );
+      check('the PNG maps decode', maps.length >= 1 && maps.every((m) => m), { maps: maps.length });
+    }
     check('no console errors', errors.length === 0, errors);
   } finally {
     await browser.close();
