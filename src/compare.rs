@@ -390,8 +390,8 @@ pub struct CompareSummary {
 ///
 /// # Errors
 /// A folder that is not a snug output, a run that is not complete, a folder without
-/// [`SURFACES_FILE`] or with a damaged one, `out` being one of the two folders, a file that
-/// cannot be written.
+/// [`SURFACES_FILE`] or with a damaged one, `out` holding a run (a `report.json`: one of the
+/// two folders, or another run's), a file that cannot be written.
 pub fn write_compare(a: &Path, b: &Path, out: Option<&Path>) -> Result<CompareSummary> {
     let mut ra = read_run(a)?;
     let mut rb = read_run(b)?;
@@ -405,10 +405,9 @@ pub fn write_compare(a: &Path, b: &Path, out: Option<&Path>) -> Result<CompareSu
     }
     let out = out.map_or_else(|| default_out(a, b), Path::to_path_buf);
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
-    let canon = |p: &Path| p.canonicalize().ok();
-    if canon(&out).is_some() && (canon(&out) == canon(a) || canon(&out) == canon(b)) {
+    if out.join("report.json").exists() {
         bail!(
-            "the comparison would overwrite the page of {}: give another --out",
+            "the comparison would overwrite the page of the run in {}: give another --out",
             out.display()
         );
     }
