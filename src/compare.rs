@@ -833,64 +833,8 @@ const COLOUR_B: RGBColor = RGBColor(214, 96, 20);
 
 /// One plot of both runs' series (label, points) as SVG text, with a legend.
 fn overlay_svg(title: &str, y_label: &str, runs: [(&str, &[(f64, f64)]); 2]) -> Result<String> {
-    let finite = |v: f64| if v.is_finite() { v } else { 0.0 };
-    let (mut x0, mut x1) = (f64::INFINITY, f64::NEG_INFINITY);
-    let (mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY);
-    for &(x, y) in runs.iter().flat_map(|r| r.1) {
-        let (x, y) = (finite(x), finite(y));
-        (x0, x1) = (x0.min(x), x1.max(x));
-        (y0, y1) = (y0.min(y), y1.max(y));
-    }
-    if !x0.is_finite() {
-        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
-    }
-    if x1 <= x0 {
-        x1 = x0 + 1.0;
-    }
-    let pad = if y1 > y0 {
-        0.05 * (y1 - y0)
-    } else {
-        0.5 * y0.abs().max(1e-3)
-    };
-    let (y0, y1) = (y0 - pad, y1 + pad);
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (560, 300)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 18))
-            .margin(10)
-            .x_label_area_size(40)
-            .y_label_area_size(70)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(|e| anyhow!("{e}"))?;
-        chart
-            .configure_mesh()
-            .x_desc("t (s)")
-            .y_desc(y_label)
-            .draw()
-            .map_err(|e| anyhow!("{e}"))?;
-        for ((label, points), colour) in runs.into_iter().zip([COLOUR_A, COLOUR_B]) {
-            chart
-                .draw_series(LineSeries::new(
-                    points.iter().map(|&(x, y)| (finite(x), finite(y))),
-                    colour.stroke_width(2),
-                ))
-                .map_err(|e| anyhow!("{e}"))?
-                .label(label.to_owned())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
-                });
-        }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| anyhow!("{e}"))?;
-        root.present().map_err(|e| anyhow!("{e}"))?;
-    }
-    Ok(svg)
+    let [(la, a), (lb, b)] = runs;
+    crate::page::lines_svg(title, y_label, &[(la, a, COLOUR_A), (lb, b, COLOUR_B)])
 }
 
 /// `x` for the figures table: integers as they are, tiny values with an exponent, the rest

@@ -388,13 +388,24 @@ fn write_plots(o: &Path, report: &Report) -> Result<Vec<(&'static str, String)>>
 
 /// One line plot of `points` (t in s, value) as SVG text.
 fn plot_svg(title: &str, y_label: &str, points: &[(f64, f64)]) -> Result<String> {
+    lines_svg(title, y_label, &[("", points, RGBColor(31, 84, 180))])
+}
+
+/// One series of a line plot: its label, its points (t in s, value) and its colour.
+pub(crate) type Line<'a> = (&'a str, &'a [(f64, f64)], RGBColor);
+
+/// A line plot of several series as SVG text, with a legend when there is more than one.
+pub(crate) fn lines_svg(title: &str, y_label: &str, runs: &[Line<'_>]) -> Result<String> {
     let finite = |v: f64| if v.is_finite() { v } else { 0.0 };
     let (mut x0, mut x1) = (f64::INFINITY, f64::NEG_INFINITY);
     let (mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY);
-    for &(x, y) in points {
+    for &(x, y) in runs.iter().flat_map(|r| r.1) {
         let (x, y) = (finite(x), finite(y));
         (x0, x1) = (x0.min(x), x1.max(x));
         (y0, y1) = (y0.min(y), y1.max(y));
+    }
+    if !x0.is_finite() {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
     }
     if x1 <= x0 {
         x1 = x0 + 1.0;
@@ -422,12 +433,27 @@ fn plot_svg(title: &str, y_label: &str, points: &[(f64, f64)]) -> Result<String>
             .y_desc(y_label)
             .draw()
             .map_err(|e| anyhow!("{e}"))?;
-        chart
-            .draw_series(LineSeries::new(
-                points.iter().map(|&(x, y)| (finite(x), finite(y))),
-                RGBColor(31, 84, 180).stroke_width(2),
-            ))
-            .map_err(|e| anyhow!("{e}"))?;
+        for &(label, points, colour) in runs {
+            let series = chart
+                .draw_series(LineSeries::new(
+                    points.iter().map(|&(x, y)| (finite(x), finite(y))),
+                    colour.stroke_width(2),
+                ))
+                .map_err(|e| anyhow!("{e}"))?;
+            if runs.len() > 1 {
+                series.label(label.to_owned()).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                });
+            }
+        }
+        if runs.len() > 1 {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(|e| anyhow!("{e}"))?;
+        }
         root.present().map_err(|e| anyhow!("{e}"))?;
     }
     Ok(svg)
