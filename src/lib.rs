@@ -5,7 +5,8 @@
 //! sized and put on around it ([`garment`], [`fit`]), steps both engines coupled through the
 //! `coupling` crate's DPH and impulse exchange ([`simulate`]), and returns what the run measured
 //! as a typed [`Report`] ([`report`]); given an output directory it also writes `report.json`,
-//! OBJ frames, `tissue.vtu`, PNG maps and `animation.glb` ([`outputs`]). The `snug` binary is a
+//! OBJ frames, `tissue.vtu`, PNG maps and `animation.glb` ([`outputs`]), and the fit-report
+//! page `index.html` ([`page`]; two runs side by side: [`compare`]). The `snug` binary is a
 //! thin command line over this library, and [`table1`] is its Table 1 analogue. Every input
 //! file is read through [`input`] (a size limit per kind of file) and every output is written
 //! through [`output_dir`] (safe folder names, atomic writes, no symlink followed); a scene's

@@ -36,7 +36,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run a scene and write report.json, OBJ frames, tissue.vtu, PNG maps and animation.glb.
+    /// Run a scene and write report.json, OBJ frames, tissue.vtu, PNG maps, animation.glb and
+    /// index.html (the fit-report page).
     Run {
         /// The scene file (RON).
         scene: PathBuf,

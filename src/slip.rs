@@ -36,7 +36,7 @@ pub struct Slip {
 }
 
 /// Each garment vertex's closest skin point carried to the rest pose (`None` for a vertex
-/// farther than [`REACH`] from the skin).
+/// farther than 2 cm from the skin).
 pub fn body_points(
     cloth_x: &[DVec3],
     skin_now: &[DVec3],
