@@ -5,6 +5,8 @@
 //!   distance for points within a band around the skin);
 //! * [`exchange`] — the Bridson-style impulse exchange: inelastic normal impulse through a
 //!   virtual particle, Coulomb friction, position correction, subdivided cloth triangles;
+//! * [`reaction`] — the quasi-static contact reaction that carries a garment's squeeze to the
+//!   skin;
 //! * [`stepper`] — [`CoupledStepper`]: the cloth engine and the skin engine each on their own
 //!   thread, driven over crossbeam channels, synchronised only at collision.
 //!
@@ -30,6 +32,7 @@
 pub mod dph;
 pub mod exchange;
 pub mod extremes;
+pub mod reaction;
 pub mod stepper;
 
 pub use dph::{Dph, PrismBand, SurfaceHit};

@@ -7,9 +7,9 @@ use super::{ClothCmd, ClothReply, in_pool};
 use crate::StateExtremes;
 use crate::dph::{Dph, SurfaceHit};
 use crate::exchange::{
-    ClothForces, ClothSide, ContactParams, ExchangeScratch, SkinSurface, contact_reactions,
-    exchange, max_penetration_after,
+    ClothSide, ContactParams, ExchangeScratch, SkinSurface, exchange, max_penetration_after,
 };
+use crate::reaction::{ClothForces, contact_reactions};
 use cloth_sim::{Cloth, ContactHold};
 use crossbeam_channel::{Receiver, Sender};
 use glam::DVec3;
